@@ -1,0 +1,39 @@
+# skin_fenicsx: every target installs what it needs first (scripts/setup.sh).
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+NP ?= 2
+export OMPI_ALLOW_RUN_AS_ROOT := 1
+export OMPI_ALLOW_RUN_AS_ROOT_CONFIRM := 1
+export OMPI_MCA_rmaps_base_oversubscribe := 1
+export OPENBLAS_NUM_THREADS := 1
+export OMP_NUM_THREADS := 1
+MPIRUN ?= mpirun -n $(NP)
+STAMP := $(shell date +%Y%m%d-%H%M%S)
+
+.PHONY: setup demo test test-serial test-mpi test-slow test-other-debian verify bench clean-results
+
+setup:
+	@scripts/setup.sh $(VENV)
+
+## The main job: the demo indenter scene on $(NP) ranks, results in results/demo-<time>/
+demo: setup
+	$(MPIRUN) $(VENV)/bin/skin-fenicsx run configs/demo.yaml --output results/demo-$(STAMP)
+	@echo "demo results: results/demo-$(STAMP)/ (open fields.xdmf in ParaView; probes.csv; summary.json; *.png)"
+
+## The test suite: serially, then the parallel part on $(NP) ranks
+test: setup
+	@scripts/run_tests.sh $(PY) "$(MPIRUN)"
+
+test-slow: setup
+	$(PY) -m pytest -q -m slow --runslow
+
+## The same suite against the other Debian release's FEniCSx, in a debootstrap root
+test-other-debian:
+	@scripts/other_debian.sh run bash -c 'scripts/setup.sh "$$SKIN_VENV" && scripts/run_tests.sh "$$SKIN_VENV/bin/python" "mpirun -n $(NP)"'
+
+verify: setup
+	$(PY) scripts/verify.py
+
+bench: setup
+	$(PY) scripts/bench.py

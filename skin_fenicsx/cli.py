@@ -1,0 +1,79 @@
+"""Command line: ``skin-fenicsx run | validate | mesh | plot``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="skin-fenicsx", description=(
+        "Coupled thermo-hyperelastic simulation of layered skin under a hot indenter."))
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scene from a YAML config")
+    r.add_argument("config", type=Path)
+    r.add_argument("--output", "-o", type=Path, default=None,
+                   help="run directory (default: results/<scene name>)")
+    r.add_argument("--overwrite", action="store_true",
+                   help="replace the results of an earlier run in the output directory")
+    r.add_argument("--quiet", action="store_true", help="no progress lines")
+    v = sub.add_parser("validate", help="check a config without running it")
+    v.add_argument("config", type=Path)
+    m = sub.add_parser("mesh", help="build a scene's mesh and write it as .msh")
+    m.add_argument("config", type=Path)
+    m.add_argument("--output", "-o", type=Path, default=None,
+                   help="mesh file (default: meshes/<scene name>.msh)")
+    return p
+
+
+def _fail(msg: str, code: int = 2) -> int:
+    from mpi4py import MPI
+
+    if MPI.COMM_WORLD.rank == 0:
+        print(f"skin-fenicsx: error: {msg}", file=sys.stderr, flush=True)
+    return code
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    from .config import ConfigError, load_config
+
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    if args.command == "validate":
+        print(f"{args.config}: valid scene '{cfg.name}' ({len(cfg.layers)} layers, "
+              f"{cfg.mesh.cell_type} mesh, t_end = {cfg.time.t_end:g} s)")
+        return 0
+
+    from mpi4py import MPI
+
+    if args.command == "mesh":
+        from .scene import build_problem
+        from .geometry import block_spec_from_config, create_geometry
+
+        out = args.output or Path("meshes") / f"{cfg.name}.msh"
+        geo = create_geometry(block_spec_from_config(cfg), MPI.COMM_WORLD, write_to=out)
+        if MPI.COMM_WORLD.rank == 0:
+            print(f"wrote {out}: {geo.num_cells()} cells {geo.cells_per_layer()}")
+        return 0
+
+    from .output import OutputExists
+    from .scene import SceneFailed, run_scene
+
+    outdir = args.output or Path("results") / cfg.name
+    try:
+        run_scene(cfg, outdir, overwrite=args.overwrite, quiet=args.quiet)
+    except OutputExists as exc:
+        return _fail(str(exc))
+    except SceneFailed as exc:
+        return _fail(str(exc), code=3)
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,249 @@
+"""The layered quarter block: gmsh builder, tags and measures.
+
+The top face (z = H) carries the indenter patch [0, a]² at the origin corner.  It is
+split into four rectangles whose edges carry graded node distributions (fine across the
+patch, growing geometrically away from it), then extruded down layer by layer, so every
+layer interface is conforming and each layer is one volume.
+
+* ``hexahedron``: transfinite quadrilaterals extruded with recombination (graded Q1 hexes);
+* ``tetrahedron``: an unstructured triangulation of the top with a size field refined
+  around the patch, extruded into prisms that gmsh splits into tetrahedra.
+
+gmsh runs on rank 0 only; the mesh is then distributed by dolfinx.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+
+from . import compat
+
+__all__ = ["FACETS", "LayerSpec", "BlockSpec", "Geometry", "build_block", "create_geometry",
+           "block_spec_from_config"]
+
+#: Facet tags by name (layer cell tags are 1, 2, ... from the top).
+FACETS = {"bottom": 11, "lateral_x": 12, "lateral_y": 13, "symmetry_x": 14,
+          "symmetry_y": 15, "patch": 16, "top_free": 17}
+
+
+@dataclass(frozen=True)
+class LayerSpec:
+    name: str
+    thickness: float  # mm
+    cells: int  # elements through the thickness
+
+
+@dataclass(frozen=True)
+class BlockSpec:
+    layers: tuple[LayerSpec, ...]  # top to bottom
+    length: float = 12.0
+    width: float = 12.0
+    patch: float = 1.0  # half-width of the indenter = side of the quarter patch
+    patch_cells: int = 2
+    outer_cells: int = 22
+    outer_progression: float = 1.0
+    cell_type: str = "hexahedron"
+
+    @property
+    def height(self) -> float:
+        return sum(layer.thickness for layer in self.layers)
+
+
+def block_spec_from_config(cfg) -> BlockSpec:
+    """The geometry part of a :class:`skin_fenicsx.config.Config`."""
+    m = cfg.mesh
+    return BlockSpec(layers=tuple(LayerSpec(l.name, l.thickness, l.cells) for l in cfg.layers),
+                     length=m.length, width=m.width, patch=cfg.indenter.half_width,
+                     patch_cells=m.patch_cells, outer_cells=m.outer_cells,
+                     outer_progression=m.outer_progression, cell_type=m.cell_type)
+
+
+def _outer_cells(spec: BlockSpec, extent: float) -> int:
+    """Outer cells along an edge of length ``extent`` (scaled from the x edge)."""
+    if np.isclose(extent, spec.length):
+        return spec.outer_cells
+    return max(1, round(spec.outer_cells * (extent - spec.patch) / (spec.length - spec.patch)))
+
+
+def build_block(model, spec: BlockSpec):
+    """Add the layered quarter block to a gmsh ``model`` and mesh it; returns ``model``."""
+    geo = model.geo
+    H, L, W, a = spec.height, spec.length, spec.width, spec.patch
+    hex_mesh = spec.cell_type == "hexahedron"
+    xs, ys = (0.0, a, L), (0.0, a, W)
+    pts = {(i, j): geo.addPoint(xs[i], ys[j], H) for i in range(3) for j in range(3)}
+
+    def line(p, q, n, prog):
+        tag = geo.addLine(pts[p], pts[q])
+        return tag, n, prog
+
+    nx = (spec.patch_cells, _outer_cells(spec, L))
+    ny = (spec.patch_cells, _outer_cells(spec, W))
+    r = spec.outer_progression
+    lines = {}
+    for j in range(3):  # lines along x, oriented away from the patch
+        for i in range(2):
+            lines[("x", i, j)] = line((i, j), (i + 1, j), nx[i], r if i == 1 else 1.0)
+    for i in range(3):  # lines along y
+        for j in range(2):
+            lines[("y", i, j)] = line((i, j), (i, j + 1), ny[j], r if j == 1 else 1.0)
+
+    surfaces = {}
+    for i in range(2):
+        for j in range(2):
+            bottom, right = lines[("x", i, j)][0], lines[("y", i + 1, j)][0]
+            top, left = lines[("x", i, j + 1)][0], lines[("y", i, j)][0]
+            loop = geo.addCurveLoop([bottom, right, -top, -left])
+            surfaces[(i, j)] = geo.addPlaneSurface([loop])
+
+    for tag, n, prog in lines.values():
+        geo.mesh.setTransfiniteCurve(tag, n + 1, "Progression", prog)
+    if hex_mesh:
+        for s in surfaces.values():
+            geo.mesh.setTransfiniteSurface(s)
+            geo.mesh.setRecombine(2, s)
+
+    # Extrude the top down, one layer at a time.
+    current = [(2, s) for s in surfaces.values()]
+    volumes = []
+    for layer in spec.layers:
+        out = geo.extrude(current, 0.0, 0.0, -layer.thickness, numElements=[layer.cells],
+                          recombine=hex_mesh)
+        tops, vols = [], []
+        k = 0
+        while k < len(out):  # per extruded surface: new surface, volume, 4 laterals
+            tops.append(out[k])
+            vols.append(out[k + 1][1])
+            k += 6
+        volumes.append(vols)
+        current = tops
+    geo.synchronize()
+
+    for idx, (layer, vols) in enumerate(zip(spec.layers, volumes), start=1):
+        model.addPhysicalGroup(3, vols, idx)
+        model.setPhysicalName(3, idx, layer.name)
+
+    groups = {name: [] for name in FACETS}
+    tol = 1e-9 * max(L, W, H)
+    for _, s in model.getEntities(2):
+        x0, y0, z0, x1, y1, z1 = model.getBoundingBox(2, s)
+        if abs(z0) < tol and abs(z1) < tol:
+            groups["bottom"].append(s)
+        elif abs(z0 - H) < tol and abs(z1 - H) < tol:
+            patch = x1 <= a + tol and y1 <= a + tol
+            groups["patch" if patch else "top_free"].append(s)
+        elif abs(x0 - L) < tol and abs(x1 - L) < tol:
+            groups["lateral_x"].append(s)
+        elif abs(y0 - W) < tol and abs(y1 - W) < tol:
+            groups["lateral_y"].append(s)
+        elif abs(x0) < tol and abs(x1) < tol:
+            groups["symmetry_x"].append(s)
+        elif abs(y0) < tol and abs(y1) < tol:
+            groups["symmetry_y"].append(s)
+    for name, tag in FACETS.items():
+        model.addPhysicalGroup(2, groups[name], tag)
+        model.setPhysicalName(2, tag, name)
+
+    if not hex_mesh:
+        # Size field: fine over the patch, growing to the outer spacing far away.
+        h_fine = a / spec.patch_cells
+        h_far = (L - a) / max(1, spec.outer_cells)
+        f_dist = model.mesh.field.add("Distance")
+        model.mesh.field.setNumbers(f_dist, "PointsList", [pts[(0, 0)], pts[(1, 1)]])
+        f_thr = model.mesh.field.add("Threshold")
+        model.mesh.field.setNumber(f_thr, "InField", f_dist)
+        model.mesh.field.setNumber(f_thr, "SizeMin", h_fine)
+        model.mesh.field.setNumber(f_thr, "SizeMax", max(h_far, h_fine))
+        model.mesh.field.setNumber(f_thr, "DistMin", 1.5 * a)
+        model.mesh.field.setNumber(f_thr, "DistMax", 0.6 * max(L, W))
+        model.mesh.field.setAsBackgroundMesh(f_thr)
+    model.mesh.generate(3)
+    return model
+
+
+@dataclass
+class Geometry:
+    """A distributed mesh with its layer and boundary tags and measures."""
+    mesh: object
+    cell_tags: object
+    facet_tags: object
+    layer_names: tuple[str, ...]
+    spec: BlockSpec | None = None
+
+    def layer_tag(self, name: str) -> int:
+        return self.layer_names.index(name) + 1
+
+    def dx(self, degree: int):
+        return ufl.Measure("dx", domain=self.mesh, subdomain_data=self.cell_tags,
+                           metadata={"quadrature_degree": degree})
+
+    def ds(self, degree: int):
+        return ufl.Measure("ds", domain=self.mesh, subdomain_data=self.facet_tags,
+                           metadata={"quadrature_degree": degree})
+
+    def facets(self, name: str) -> np.ndarray:
+        return self.facet_tags.find(FACETS[name])
+
+    def cells_per_layer(self) -> dict[str, int]:
+        """Global number of cells in each layer (owned cells summed over ranks)."""
+        n_owned = self.mesh.topology.index_map(self.mesh.topology.dim).size_local
+        out = {}
+        for i, name in enumerate(self.layer_names, start=1):
+            cells = self.cell_tags.find(i)
+            out[name] = self.mesh.comm.allreduce(int(np.sum(cells < n_owned)), op=MPI.SUM)
+        return out
+
+    def num_cells(self) -> int:
+        return self.mesh.topology.index_map(self.mesh.topology.dim).size_global
+
+
+_GMSH_STARTED = False
+
+
+def _gmsh():
+    """The gmsh module, initialised once per process (gmsh 4.8 has no isInitialized)."""
+    global _GMSH_STARTED
+    import gmsh
+
+    if not _GMSH_STARTED:
+        gmsh.initialize(interruptible=False) if _accepts_interruptible(gmsh) else gmsh.initialize()
+        _GMSH_STARTED = True
+    gmsh.option.setNumber("General.Terminal", 0)
+    return gmsh
+
+
+def _accepts_interruptible(gmsh) -> bool:
+    import inspect
+
+    try:
+        return "interruptible" in inspect.signature(gmsh.initialize).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def create_geometry(spec: BlockSpec, comm=MPI.COMM_WORLD, mesh_file: str | Path | None = None,
+                    write_to: str | Path | None = None) -> Geometry:
+    """Build (or read from ``mesh_file``) the block on rank 0 and distribute it."""
+    gmsh = _gmsh()
+    try:
+        gmsh.model.add("skin_block")
+        if comm.rank == 0:
+            if mesh_file is not None:
+                gmsh.open(str(mesh_file))
+            else:
+                build_block(gmsh.model, spec)
+            if write_to is not None:
+                Path(write_to).parent.mkdir(parents=True, exist_ok=True)
+                gmsh.write(str(write_to))
+        mesh, ct, ft = compat.model_to_mesh(gmsh.model, comm, 0, gdim=3)
+    finally:
+        gmsh.model.remove()
+    mesh.topology.create_connectivity(mesh.topology.dim - 1, mesh.topology.dim)
+    names = tuple(layer.name for layer in spec.layers)
+    return Geometry(mesh=mesh, cell_tags=ct, facet_tags=ft, layer_names=names, spec=spec)

@@ -1,0 +1,186 @@
+"""Results on disk: XDMF fields, probe curves (CSV), run summary (JSON).
+
+Rank 0 writes the small text files, each atomically (temporary name, then rename), so
+a run that is killed leaves the previous complete version.  XDMF/HDF5 is written
+collectively by dolfinx.  Temperatures leave the solver in °C here.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import ufl
+from dolfinx import fem, io
+from mpi4py import MPI
+
+from . import compat
+from .config import KELVIN
+
+__all__ = ["atomic_write_text", "prepare_run_directory", "OutputExists", "ProbeSampler",
+           "FieldWriter", "ProbeTable", "write_json"]
+
+
+class OutputExists(RuntimeError):
+    """The output directory holds an earlier run and --overwrite was not given."""
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temporary file in the same folder and a rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        os.chmod(tmp, 0o644)
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_json(path: Path, data: dict, comm=MPI.COMM_WORLD) -> None:
+    if comm.rank == 0:
+        atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
+
+
+def prepare_run_directory(path: Path, overwrite: bool = False, resume: bool = False,
+                          comm=MPI.COMM_WORLD) -> Path:
+    """Create the run directory; refuse to reuse a non-empty one unless told to."""
+    path = Path(path)
+    error = None
+    if comm.rank == 0:
+        if path.exists() and not path.is_dir():
+            error = f"{path} exists and is not a directory"
+        elif path.is_dir() and any(path.iterdir()) and not (overwrite or resume):
+            error = (f"output directory {path} already holds results; choose another "
+                     f"--output, or pass --overwrite to replace them")
+        else:
+            if overwrite and path.is_dir() and not resume:
+                for child in path.iterdir():
+                    if child.is_file() or child.is_symlink():
+                        child.unlink()
+                    else:
+                        import shutil
+
+                        shutil.rmtree(child)
+            path.mkdir(parents=True, exist_ok=True)
+    error = comm.bcast(error, root=0)
+    if error:
+        raise OutputExists(error)
+    return path
+
+
+class ProbeSampler:
+    """Values of a scalar P1 function at fixed reference points, gathered on all ranks."""
+
+    def __init__(self, mesh, points: np.ndarray):
+        self.mesh = mesh
+        self.points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+        cells = compat.colliding_cells(mesh, self.points)
+        n_owned = mesh.topology.index_map(mesh.topology.dim).size_local
+        # A point is evaluated by the lowest rank that owns a cell containing it.
+        mine = np.where((cells >= 0) & (cells < n_owned), mesh.comm.rank, mesh.comm.size)
+        owner = np.array(mesh.comm.allreduce(mine, op=MPI.MIN))
+        missing = np.where(owner == mesh.comm.size)[0]
+        if missing.size:
+            raise ValueError(f"probe points outside the mesh: {self.points[missing].tolist()}")
+        self._local = np.where(owner == mesh.comm.rank)[0]
+        self._cells = cells[self._local]
+
+    def __call__(self, f) -> np.ndarray:
+        vals = np.zeros(len(self.points))
+        if self._local.size:
+            vals[self._local] = f.eval(self.points[self._local], self._cells).reshape(-1)
+        return self.mesh.comm.allreduce(vals, op=MPI.SUM)
+
+
+class ProbeTable:
+    """ϑ − ϑ_core at the probes, one row per step, rewritten atomically each step."""
+
+    def __init__(self, path: Path, labels, comm=MPI.COMM_WORLD):
+        self.path, self.labels, self.comm = Path(path), list(labels), comm
+        self.rows: list[list[float]] = []
+
+    def header(self) -> str:
+        return "t_s," + ",".join(f"dT_{name}_K" for name in self.labels)
+
+    def append(self, t: float, values) -> None:
+        self.rows.append([t, *map(float, values)])
+        if self.comm.rank == 0:
+            body = "\n".join(",".join(f"{v:.10g}" for v in row) for row in self.rows)
+            atomic_write_text(self.path, self.header() + "\n" + body + "\n")
+
+    def load(self) -> None:
+        """Read rows back (to resume a run)."""
+        if self.path.is_file():
+            data = np.loadtxt(self.path, delimiter=",", skiprows=1, ndmin=2)
+            self.rows = [list(r) for r in data]
+
+
+class FieldWriter:
+    """XDMF of u (mm), ϑ (°C), ‖σ‖ (N/mm²) and ‖E‖ at chosen times."""
+
+    def __init__(self, path: Path, problem, comm=MPI.COMM_WORLD):
+        mesh = problem.mesh
+        self.problem = problem
+        self.file = io.XDMFFile(comm, str(path), "w")
+        self.file.write_mesh(mesh)
+        self.file.write_meshtags(problem.geometry.cell_tags)
+        T = problem.temperature()
+        self.T_C = fem.Function(T.function_space, name="temperature_C") if T is not None else None
+        self.cell_fields = {}
+        if problem.fields.u_space is not None:
+            V0 = problem.V0
+            pts = compat.interpolation_points(V0)
+            dg = problem.diagnostics
+            for name, expr in (("cauchy_stress_norm", dg["sigma"]), ("green_strain_norm", dg["E"]),
+                               ("J", dg["J"])):
+                fn = fem.Function(V0, name=name)
+                e = ufl.sqrt(ufl.inner(expr, expr)) if expr.ufl_shape else expr
+                self.cell_fields[name] = (fn, fem.Expression(e, pts))
+
+    def cell_values(self) -> dict:
+        """Update and return the cell fields (DG0 functions)."""
+        for fn, ex in self.cell_fields.values():
+            fn.interpolate(ex)
+            fn.x.scatter_forward()
+        return {k: v[0] for k, v in self.cell_fields.items()}
+
+    def peaks(self) -> dict:
+        """Global maxima of the cell fields, and the extreme temperatures (°C)."""
+        out = {}
+        mesh = self.problem.mesh
+        for name, fn in self.cell_values().items():
+            n = mesh.topology.index_map(mesh.topology.dim).size_local
+            arr = fn.x.array[:n]
+            op, red = (MPI.MIN, np.min) if name == "J" else (MPI.MAX, np.max)
+            out[("min_" if name == "J" else "max_") + name] = mesh.comm.allreduce(
+                float(red(arr)) if arr.size else (np.inf if name == "J" else -np.inf), op=op)
+        T = self.problem.temperature()
+        if T is not None:
+            n = T.function_space.dofmap.index_map.size_local
+            arr = T.x.array[:n]
+            out["min_temperature_C"] = mesh.comm.allreduce(float(arr.min()), op=MPI.MIN) - KELVIN
+            out["max_temperature_C"] = mesh.comm.allreduce(float(arr.max()), op=MPI.MAX) - KELVIN
+        return out
+
+    def write(self, t: float) -> None:
+        u = self.problem.displacement()
+        if u is not None:
+            self.file.write_function(u, t)
+        T = self.problem.temperature()
+        if T is not None:
+            self.T_C.x.array[:] = T.x.array - KELVIN
+            self.file.write_function(self.T_C, t)
+        for fn in self.cell_values().values():
+            self.file.write_function(fn, t)
+
+    def close(self) -> None:
+        self.file.close()

@@ -1,0 +1,235 @@
+"""The indenter scene as a discrete problem: spaces, materials, boundary data, forms.
+
+The unknowns are displacement u (P1/Q1 vector) and absolute temperature ϑ (P1/Q1), in
+one mixed space when both are solved.  A scene that switches mechanics off gets a
+scalar heat problem on the reference mesh (F = I, no vector field is allocated); one
+that switches temperature off gets isothermal hyperelasticity at ϑ = ϑ0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from petsc4py import PETSc
+
+from . import compat
+from .config import Config, Indenter
+from .geometry import Geometry
+from .weakform import Material, Switches, coupled_residual
+
+__all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
+
+_MAT_KEYS = ("E", "nu", "rho", "c", "k0", "omega_b", "q_met", "alpha")
+
+
+def indenter_depth(ind: Indenter, t: float) -> float:
+    """Downward displacement of the patch at time t (mm, positive into the skin)."""
+    if t <= ind.t_press:
+        return ind.depth * t / ind.t_press
+    if t <= ind.t_release:
+        return ind.depth * (ind.t_release - t) / (ind.t_release - ind.t_press)
+    return 0.0
+
+
+def patch_temperature(ind: Indenter, t: float) -> float:
+    """Patch temperature (K): T_press in stage I (t <= t_press), T_release after."""
+    return ind.T_press if t <= ind.t_press + 1e-12 else ind.T_release
+
+
+@dataclass
+class _Fields:
+    u_space: object | None  # (sub)space of u in W, None without mechanics
+    T_space: object | None
+
+
+class SkinProblem:
+    """Spaces, state, boundary conditions and forms of one scene."""
+
+    def __init__(self, geometry: Geometry, cfg: Config):
+        self.geometry, self.cfg = geometry, cfg
+        mesh = geometry.mesh
+        self.mesh = mesh
+        ph = cfg.physics
+        self.switches = Switches(**{k: getattr(ph, k) for k in (
+            "mechanics", "temperature", "thermoelastic_heating", "duhamel_pullback",
+            "perfusion", "metabolism", "area_ratio")})
+        cell = compat.cell_name(mesh)
+        el_u = compat.lagrange_element(cell, 1, shape=(3,))
+        el_T = compat.lagrange_element(cell, 1)
+        if ph.mechanics and ph.temperature:
+            self.W = compat.function_space(mesh, compat.mixed_element([el_u, el_T]))
+            self.fields = _Fields(self.W.sub(0), self.W.sub(1))
+        elif ph.mechanics:
+            self.W = compat.function_space(mesh, el_u)
+            self.fields = _Fields(self.W, None)
+        else:
+            self.W = compat.function_space(mesh, el_T)
+            self.fields = _Fields(None, self.W)
+
+        self.w = fem.Function(self.W, name="state")
+        self.w_n = fem.Function(self.W, name="state_n")
+        self.w_nm1 = fem.Function(self.W, name="state_nm1")  # for the predictor
+        self.t = 0.0
+        self.dt = fem.Constant(mesh, PETSc.ScalarType(cfg.time.dt_initial))
+        self.depth = fem.Constant(mesh, PETSc.ScalarType(0.0))
+        self.T_patch = fem.Constant(mesh, PETSc.ScalarType(patch_temperature(cfg.indenter, 0.0)))
+
+        self.material = self._material()
+        self.u, self.theta, self.u_n, self.theta_n, v, s = self._split()
+        q = cfg.solver.quadrature_degree
+        self.dx, self.ds = geometry.dx(q), geometry.ds(q)
+        from .geometry import FACETS
+
+        self.h = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.h))
+        self.T_ext = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.T_ext))
+        self.residual, self.diagnostics = coupled_residual(
+            u=self.u, theta=self.theta, u_n=self.u_n, theta_n=self.theta_n, v=v, s=s,
+            mat=self.material, dt=self.dt, dx=self.dx,
+            ds_cool=self.ds(FACETS["top_free"]) if ph.temperature else None,
+            h=self.h, theta_ext=self.T_ext, sw=self.switches)
+        self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
+        self.bcs = self._boundary_conditions()
+        self._collapse()
+        self.initialise()
+
+    # ------------------------------------------------------------------ set-up
+    def _material(self) -> Material:
+        mesh, cfg = self.mesh, self.cfg
+        V0 = compat.function_space(
+            mesh, compat.lagrange_element(compat.cell_name(mesh), 0, family="DG"))
+        self.V0 = V0
+        fields = {}
+        for key in _MAT_KEYS:
+            f = fem.Function(V0, name=key)
+            for i, layer in enumerate(cfg.layers, start=1):
+                cells = self.geometry.cell_tags.find(i)
+                f.x.array[cells] = getattr(layer, key)
+            f.x.scatter_forward()
+            fields[key] = f
+        self.material_fields = fields
+        const = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
+        return Material(**fields, rho_b=const(cfg.blood.rho), c_b=const(cfg.blood.c),
+                        theta_art=const(cfg.blood.T_art), theta0=const(cfg.T_core))
+
+    def _split(self):
+        ph = self.cfg.physics
+        zero_u = ufl.as_vector((0.0, 0.0, 0.0))
+        theta0 = self.material.theta0
+        if ph.mechanics and ph.temperature:
+            u, T = ufl.split(self.w)
+            un, Tn = ufl.split(self.w_n)
+            v, s = ufl.TestFunctions(self.W)
+            return u, T, un, Tn, v, s
+        if ph.mechanics:
+            return self.w, theta0, self.w_n, theta0, ufl.TestFunction(self.W), None
+        return zero_u, self.w, zero_u, self.w_n, None, ufl.TestFunction(self.W)
+
+    def _dofs(self, space, component, facet_name):
+        fdim = self.mesh.topology.dim - 1
+        facets = self.geometry.facets(facet_name)
+        sub = space if component is None else space.sub(component)
+        return fem.locate_dofs_topological(sub, fdim, facets), sub
+
+    def _boundary_conditions(self):
+        bcs = []
+        Vu, VT = self.fields.u_space, self.fields.T_space
+        zero = PETSc.ScalarType(0.0)
+        if Vu is not None:
+            fixed = [("bottom", (0, 1, 2)), ("lateral_x", (0, 1)), ("lateral_y", (0, 1)),
+                     ("symmetry_x", (0,)), ("symmetry_y", (1,))]
+            for facet_name, comps in fixed:
+                for c in comps:
+                    dofs, sub = self._dofs(Vu, c, facet_name)
+                    bcs.append(fem.dirichletbc(zero, dofs, sub))
+            self._uz = fem.Constant(self.mesh, zero)
+            dofs, sub = self._dofs(Vu, 2, "patch")
+            bcs.append(fem.dirichletbc(self._uz, dofs, sub))
+        if VT is not None:
+            self._T_bottom = fem.Constant(self.mesh, PETSc.ScalarType(self.cfg.T_core))
+            dofs, _ = self._dofs(VT, None, "bottom")
+            bcs.append(fem.dirichletbc(self._T_bottom, dofs, VT))
+            dofs, _ = self._dofs(VT, None, "patch")
+            bcs.append(fem.dirichletbc(self.T_patch, dofs, VT))
+        return bcs
+
+    # ------------------------------------------------------------------- state
+    def initialise(self):
+        """u = 0, ϑ = ϑ_core everywhere."""
+        for f in (self.w, self.w_n, self.w_nm1):
+            f.x.array[:] = 0.0
+            if self.fields.T_space is not None:
+                self._T_dofs_set(f, self.cfg.T_core)
+            f.x.scatter_forward()
+
+    def _T_dofs_set(self, f, value):
+        f.x.array[self._maps["T"]] = value
+
+    def set_time(self, t: float, dt: float):
+        """Boundary data and Δt for the step that ends at time ``t``."""
+        self.t = t
+        self.dt.value = dt
+        self.depth.value = indenter_depth(self.cfg.indenter, t)
+        if self.fields.u_space is not None:
+            self._uz.value = -indenter_depth(self.cfg.indenter, t)
+        self.T_patch.value = patch_temperature(self.cfg.indenter, t)
+
+    def predict(self, dt: float, dt_prev: float | None):
+        """Initial guess of a step: linear extrapolation w_n + dt/dt_prev (w_n − w_{n−1})."""
+        self.w.x.array[:] = self.w_n.x.array
+        if dt_prev:
+            self.w.x.array[:] += (dt / dt_prev) * (self.w_n.x.array - self.w_nm1.x.array)
+        self.w.x.scatter_forward()
+
+    def commit(self):
+        """Accept the step: w_{n-1} <- w_n <- w."""
+        self.w_nm1.x.array[:] = self.w_n.x.array
+        self.w_n.x.array[:] = self.w.x.array
+
+    def restore(self):
+        """Discard a failed step: w <- w_n."""
+        self.w.x.array[:] = self.w_n.x.array
+        self.w.x.scatter_forward()
+
+    # --------------------------------------------------------------- accessors
+    def _collapse(self):
+        """Collapsed spaces of u and ϑ with their dof maps into W (built once)."""
+        self._maps, self._out = {}, {}
+        for name, sub_index, space in (("u", 0, self.fields.u_space),
+                                       ("T", 1, self.fields.T_space)):
+            if space is None:
+                continue
+            if space is self.W:
+                V, dofs = self.W, np.arange(len(self.w.x.array), dtype=np.int32)
+            else:
+                V, dofs = self.W.sub(sub_index).collapse()
+            self._maps[name] = np.asarray(dofs, dtype=np.int32)
+            self._out[name] = fem.Function(V, name="displacement" if name == "u"
+                                           else "temperature_K")
+
+    def _extract(self, name):
+        if name not in self._out:
+            return None
+        f = self._out[name]
+        f.x.array[:] = self.w.x.array[self._maps[name]]
+        f.x.scatter_forward()
+        return f
+
+    def temperature(self):
+        """ϑ (K) of the current state on its own space (a persistent copy), or None."""
+        return self._extract("T")
+
+    def displacement(self):
+        """u (mm) of the current state on its own space (a persistent copy), or None."""
+        return self._extract("u")
+
+    def field_blocks(self):
+        """{field name: local owned dof indices in W}, for blockwise residual norms."""
+        n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+        return {k: m[m < n_owned] for k, m in self._maps.items()}
+
+    def num_dofs(self) -> int:
+        im = self.W.dofmap.index_map
+        return im.size_global * self.W.dofmap.index_map_bs

@@ -1,0 +1,260 @@
+"""Nonlinear and time-stepping solvers: PETSc SNES and adaptive backward Euler.
+
+Nothing here reads YAML or writes files.  Every Newton solve checks its converged
+reason; the time stepper restores the last good state and cuts Δt back after a failed
+solve, a NaN/Inf residual or an inverted element (J <= 0 at a quadrature point), and
+stops with :class:`ConvergenceFailure` naming time, step and reason when it cannot go on.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import ufl
+from dolfinx import fem
+import dolfinx.fem.petsc as fem_petsc
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from . import compat
+
+__all__ = ["NewtonResult", "NewtonSolver", "ConvergenceFailure", "StepRecord", "TimeStepper",
+           "min_jacobian"]
+
+_counter = itertools.count()
+_REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items()
+            if isinstance(v, int)}
+
+
+@dataclass
+class NewtonResult:
+    converged: bool
+    iterations: int
+    linear_iterations: int
+    reason: str
+    history: list = field(default_factory=list)  # [{field: residual norm}] per iteration
+    assemble_time: float = 0.0
+    solve_time: float = 0.0
+
+
+class NewtonSolver:
+    """SNES (newtonls) on F(w) = 0 with blockwise convergence tests.
+
+    The test is per field: ‖R_f‖ <= max(atol_f, rtol ‖R_f⁰‖) for every field f, because
+    the mechanical (N) and thermal (N mm/s) residuals differ by orders of magnitude.
+    """
+
+    def __init__(self, residual, jacobian, w, bcs, blocks: dict, settings, comm=None):
+        self.w, self.bcs, self.settings = w, bcs, settings
+        self.comm = comm or w.function_space.mesh.comm
+        self.F_form, self.J_form = fem.form(residual), fem.form(jacobian)
+        self.blocks = blocks
+        self.atol = {"u": settings.atol_u, "T": settings.atol_T}
+        self.b = fem_petsc.create_vector(self.F_form)
+        self.A = fem_petsc.create_matrix(self.J_form)
+        self.wvec = compat.petsc_vec(w)
+        self.x = self.wvec.copy()
+        self.prefix = f"skin{next(_counter)}_"
+        self.snes = PETSc.SNES().create(self.comm)
+        self.snes.setOptionsPrefix(self.prefix)
+        self._configure()
+        self.snes.setFunction(self._residual, self.b)
+        self.snes.setJacobian(self._jacobian, self.A)
+        self.snes.setConvergenceTest(self._converged)
+        self._timers = [0.0, 0.0]
+
+    def _configure(self):
+        s = self.settings
+        opts = PETSc.Options()
+        p = self.prefix
+        opts[p + "snes_type"] = "newtonls"
+        opts[p + "snes_linesearch_type"] = s.linesearch
+        opts[p + "snes_max_it"] = s.max_it
+        if s.linear == "mumps":
+            opts[p + "ksp_type"] = "preonly"
+            opts[p + "pc_type"] = "lu"
+            opts[p + "pc_factor_mat_solver_type"] = "mumps"
+        else:  # pragma: no cover - guarded by config validation
+            raise ValueError(f"solver.linear = {s.linear!r} is not available")
+        self.snes.setFromOptions()
+        self.snes.getKSP().setFromOptions()
+
+    # -------------------------------------------------------------- callbacks
+    def _residual(self, snes, x, b):
+        t0 = _time.perf_counter()
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        x.copy(self.wvec)
+        self.wvec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        with b.localForm() as bl:
+            bl.set(0.0)
+        fem_petsc.assemble_vector(b, self.F_form)
+        compat.apply_lifting(b, [self.J_form], [self.bcs], [x], -1.0)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        compat.set_bc(b, self.bcs, x, -1.0)
+        self._timers[0] += _time.perf_counter() - t0
+
+    def _jacobian(self, snes, x, A, P):
+        t0 = _time.perf_counter()
+        A.zeroEntries()
+        fem_petsc.assemble_matrix(A, self.J_form, bcs=self.bcs)
+        A.assemble()
+        self._timers[0] += _time.perf_counter() - t0
+
+    def block_norms(self, vec) -> dict:
+        arr = vec.getArray(readonly=True)
+        local = {k: float(np.dot(arr[idx], arr[idx])) for k, idx in self.blocks.items()}
+        return {k: math.sqrt(self.comm.allreduce(v, op=MPI.SUM)) for k, v in local.items()}
+
+    def _converged(self, snes, it, norms):
+        _, _, fnorm = norms
+        if not math.isfinite(fnorm):
+            return PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN
+        r = self.block_norms(snes.getFunction()[0])
+        self.history.append(r)
+        if it == 0:
+            self._r0 = r
+        s = self.settings
+        if all(r[k] <= max(self.atol[k], s.rtol * self._r0[k]) for k in r):
+            if it == 0:
+                return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
+            return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_RELATIVE
+        if it >= s.max_it:
+            return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
+        return PETSc.SNES.ConvergedReason.ITERATING
+
+    # ------------------------------------------------------------------ solve
+    def solve(self) -> NewtonResult:
+        """Solve from the current state of ``w``; ``w`` holds the last iterate after."""
+        self.history = []
+        self._timers = [0.0, 0.0]
+        self.wvec.copy(self.x)
+        t0 = _time.perf_counter()
+        try:
+            self.snes.solve(None, self.x)
+            reason = self.snes.getConvergedReason()
+        except PETSc.Error:  # a failed factorisation or NaN inside PETSc
+            reason = PETSc.SNES.ConvergedReason.DIVERGED_FUNCTION_DOMAIN
+        total = _time.perf_counter() - t0
+        self.x.copy(self.wvec)
+        self.wvec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        return NewtonResult(converged=reason > 0, iterations=self.snes.getIterationNumber(),
+                            linear_iterations=self.snes.getLinearSolveIterations(),
+                            reason=_REASONS.get(reason, str(reason)), history=self.history,
+                            assemble_time=self._timers[0],
+                            solve_time=max(0.0, total - self._timers[0]))
+
+    def destroy(self):
+        for obj in (self.snes, self.A, self.b, self.x):
+            obj.destroy()
+
+
+def min_jacobian(u, degree: int) -> float:
+    """Minimum of det(I + Grad u) over all quadrature points of the mesh (global)."""
+    mesh = u.function_space.mesh
+    pts = compat.quadrature_points(compat.cell_name(mesh), degree)
+    expr = fem.Expression(ufl.det(ufl.Identity(3) + ufl.grad(u)), pts)
+    n = mesh.topology.index_map(mesh.topology.dim).size_local
+    vals = compat.expression_eval(expr, mesh, np.arange(n, dtype=np.int32))
+    local = float(np.min(vals)) if vals.size else math.inf
+    return mesh.comm.allreduce(local, op=MPI.MIN)
+
+
+class ConvergenceFailure(RuntimeError):
+    """The time stepper could not continue; the message names time, step and reason."""
+
+    def __init__(self, t: float, step: int, dt: float, reason: str):
+        self.t, self.step, self.dt, self.reason = t, step, dt, reason
+        super().__init__(f"step {step} from t = {t:.6g} s with dt = {dt:.3g} s failed "
+                         f"after the allowed cutbacks: {reason}")
+
+
+@dataclass
+class StepRecord:
+    step: int
+    t: float
+    dt: float
+    newton: int
+    linear: int
+    cutbacks: int
+    wall: float
+    assemble: float
+    solve: float
+    min_J: float | None
+
+
+class TimeStepper:
+    """Backward Euler steps of at most ``dt_max`` that land on every breakpoint."""
+
+    def __init__(self, problem, newton: NewtonSolver, tspec, breakpoints=(),
+                 check_J: bool = True, quadrature_degree: int = 2):
+        self.problem, self.newton, self.tspec = problem, newton, tspec
+        self.breakpoints = sorted(set(float(b) for b in breakpoints if 0 < b < tspec.t_end)
+                                  | {float(tspec.t_end)})
+        self.check_J = check_J
+        self.q = quadrature_degree
+        self.dt_prev: float | None = None
+        self.total_cutbacks = 0
+
+    def _next_stop(self, t):
+        for b in self.breakpoints:
+            if b > t + 1e-12:
+                return b
+        return self.tspec.t_end
+
+    def _attempt(self, t_new, dt):
+        p = self.problem
+        p.set_time(t_new, dt)
+        if self.tspec.predictor:
+            p.predict(dt, self.dt_prev)
+        else:
+            p.restore()
+        res = self.newton.solve()
+        if not res.converged:
+            return res, None, f"Newton did not converge ({res.reason})"
+        u = p.displacement() if self.check_J else None
+        minJ = min_jacobian(u, self.q) if u is not None else None
+        if minJ is not None and not minJ > 0:
+            return res, minJ, f"inverted element (min J = {minJ:.3g})"
+        return res, minJ, None
+
+    def run(self, t0: float, dt0: float, step0: int = 0,
+            on_step: Callable[[StepRecord], None] | None = None) -> float:
+        """Advance from ``t0`` to ``t_end``; returns the final time."""
+        ts = self.tspec
+        t, dt, step = t0, min(dt0, ts.dt_max), step0
+        while t < ts.t_end - 1e-12:
+            stop = self._next_stop(t)
+            h = min(dt, stop - t)
+            if stop - (t + h) < 1e-9 * max(1.0, stop):
+                h = stop - t
+            cut = 0
+            wall0 = _time.perf_counter()
+            while True:
+                res, minJ, why = self._attempt(t + h, h)
+                if why is None:
+                    break
+                self.problem.restore()
+                cut += 1
+                self.total_cutbacks += 1
+                if cut > ts.max_cutbacks or h / 2 < ts.dt_min:
+                    raise ConvergenceFailure(t, step + 1, h, why)
+                h = h / 2
+            self.problem.commit()
+            t += h
+            step += 1
+            self.dt_prev = h
+            if on_step is not None:
+                on_step(StepRecord(step=step, t=t, dt=h, newton=res.iterations,
+                                   linear=res.linear_iterations, cutbacks=cut,
+                                   wall=_time.perf_counter() - wall0,
+                                   assemble=res.assemble_time, solve=res.solve_time,
+                                   min_J=minJ))
+            base = dt if cut == 0 else h  # a step trimmed to land on a stop keeps dt
+            easy = res.iterations <= ts.easy_newton and cut == 0
+            dt = min(base * ts.growth, ts.dt_max) if easy else base
+        return t
