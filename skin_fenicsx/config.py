@@ -19,7 +19,7 @@ from typing import Any, Mapping
 import yaml
 
 __all__ = [
-    "ConfigError", "Layer", "Blood", "Surface", "MeshSpec", "Indenter", "Physics",
+    "ConfigError", "Layer", "Blood", "Surface", "Boundary", "MeshSpec", "Indenter", "Physics",
     "TimeSpec", "SolverSpec", "OutputSpec", "Config", "load_config", "config_from_dict",
     "KELVIN", "PAPER_LAYERS",
 ]
@@ -99,6 +99,24 @@ class Indenter:
 
 
 @dataclass(frozen=True)
+class Boundary:
+    """Which boundary conditions act (defaults: the paper's indenter scene).
+
+    top: where the indenter's prescribed u_z and ϑ act: ``patch`` (the indenter),
+         ``whole`` (the entire top face, for 1D checks) or ``none`` (top is free).
+    lateral: ``confined`` (u_x = u_y = 0 on x = L and y = W, the paper) or ``free``.
+    bottom: ``fixed`` (u = 0) or ``sliding`` (u_z = 0 only).
+    bottom_temperature: ``core`` (ϑ = ϑ_core) or ``insulated``.
+    cooling: Newton cooling on the free part of the top face.
+    """
+    top: str = "patch"
+    lateral: str = "confined"
+    bottom: str = "fixed"
+    bottom_temperature: str = "core"
+    cooling: bool = True
+
+
+@dataclass(frozen=True)
 class Physics:
     """Which terms of the model a scene uses; defaults are the full model."""
     mechanics: bool = True
@@ -155,7 +173,9 @@ class Config:
     time: TimeSpec
     solver: SolverSpec
     output: OutputSpec
-    T_core: float = 37.0 + KELVIN  # K, core temperature = initial = ϑ0
+    boundary: Boundary = Boundary()
+    T_core: float = 37.0 + KELVIN  # K, core temperature = reference ϑ0
+    T_initial: float = 37.0 + KELVIN  # K, initial temperature (default: T_core)
     source: str = "<dict>"
     raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
@@ -303,6 +323,7 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
     top = _Reader(source, "", data)
     name = top.get("name", str, Path(source).stem if source != "<dict>" else "scene")
     T_core = _temperature(top, "T_core", 37.0)
+    T_initial = _temperature(top, "T_initial", T_core - KELVIN)
     top.used.add("layers")
     layers = _read_layers(source, top.data.get("layers"))
 
@@ -360,6 +381,20 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
     if ind.half_width >= min(mesh.length, mesh.width):
         r.fail("indenter.half_width", ind.half_width,
                f"patch does not fit in the {mesh.length} x {mesh.width} mm quarter block")
+    r.finish()
+
+    r = _Reader(source, "boundary", top.data.get("boundary"))
+    d = Boundary()
+
+    def choice(key, options):
+        return r.get(key, str, getattr(d, key), check=lambda v: v in options,
+                     why="must be one of " + ", ".join(options))
+
+    boundary = Boundary(top=choice("top", ("patch", "whole", "none")),
+                        lateral=choice("lateral", ("confined", "free")),
+                        bottom=choice("bottom", ("fixed", "sliding")),
+                        bottom_temperature=choice("bottom_temperature", ("core", "insulated")),
+                        cooling=r.get("cooling", bool, d.cooling))
     r.finish()
 
     r = _Reader(source, "physics", top.data.get("physics"))
@@ -428,12 +463,12 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
     )
     r.finish()
 
-    top.used.update(["blood", "surface", "mesh", "indenter", "physics", "time", "solver",
-                     "output"])
+    top.used.update(["blood", "surface", "mesh", "indenter", "boundary", "physics", "time",
+                     "solver", "output"])
     top.finish()
     return Config(name=name, layers=layers, blood=blood, surface=surface, mesh=mesh,
                   indenter=ind, physics=phys, time=time, solver=solver, output=out,
-                  T_core=T_core, source=source, raw=dict(data or {}))
+                  boundary=boundary, T_core=T_core, T_initial=T_initial, source=source, raw=dict(data or {}))
 
 
 def load_config(path: str | Path) -> Config:

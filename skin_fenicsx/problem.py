@@ -17,7 +17,7 @@ from petsc4py import PETSc
 
 from . import compat
 from .config import Config, Indenter
-from .geometry import Geometry
+from .geometry import FACETS, Geometry
 from .weakform import Material, Switches, coupled_residual
 
 __all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
@@ -81,14 +81,13 @@ class SkinProblem:
         self.u, self.theta, self.u_n, self.theta_n, v, s = self._split()
         q = cfg.solver.quadrature_degree
         self.dx, self.ds = geometry.dx(q), geometry.ds(q)
-        from .geometry import FACETS
 
         self.h = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.h))
         self.T_ext = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.T_ext))
         self.residual, self.diagnostics = coupled_residual(
             u=self.u, theta=self.theta, u_n=self.u_n, theta_n=self.theta_n, v=v, s=s,
             mat=self.material, dt=self.dt, dx=self.dx,
-            ds_cool=self.ds(FACETS["top_free"]) if ph.temperature else None,
+            ds_cool=self._cooling_measure(),
             h=self.h, theta_ext=self.T_ext, sw=self.switches)
         self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
         self.bcs = self._boundary_conditions()
@@ -127,41 +126,64 @@ class SkinProblem:
             return self.w, theta0, self.w_n, theta0, ufl.TestFunction(self.W), None
         return zero_u, self.w, zero_u, self.w_n, None, ufl.TestFunction(self.W)
 
+    def _cooling_measure(self):
+        """Newton cooling acts on the top face outside the indenter data, if enabled."""
+        b = self.cfg.boundary
+        if not (self.cfg.physics.temperature and b.cooling) or b.top == "whole":
+            return None
+        if b.top == "none":
+            return self.ds((FACETS["patch"], FACETS["top_free"]))
+        return self.ds(FACETS["top_free"])
+
     def _dofs(self, space, component, facet_name):
         fdim = self.mesh.topology.dim - 1
         facets = self.geometry.facets(facet_name)
         sub = space if component is None else space.sub(component)
         return fem.locate_dofs_topological(sub, fdim, facets), sub
 
+    def _top_facets(self):
+        """Facets where the indenter's data act, by ``boundary.top``."""
+        top = self.cfg.boundary.top
+        if top == "patch":
+            return ["patch"]
+        return ["patch", "top_free"] if top == "whole" else []
+
     def _boundary_conditions(self):
         bcs = []
         Vu, VT = self.fields.u_space, self.fields.T_space
+        bnd = self.cfg.boundary
         zero = PETSc.ScalarType(0.0)
+        top = self._top_facets()
         if Vu is not None:
-            fixed = [("bottom", (0, 1, 2)), ("lateral_x", (0, 1)), ("lateral_y", (0, 1)),
+            fixed = [("bottom", (0, 1, 2) if bnd.bottom == "fixed" else (2,)),
                      ("symmetry_x", (0,)), ("symmetry_y", (1,))]
+            if bnd.lateral == "confined":
+                fixed += [("lateral_x", (0, 1)), ("lateral_y", (0, 1))]
             for facet_name, comps in fixed:
                 for c in comps:
                     dofs, sub = self._dofs(Vu, c, facet_name)
                     bcs.append(fem.dirichletbc(zero, dofs, sub))
             self._uz = fem.Constant(self.mesh, zero)
-            dofs, sub = self._dofs(Vu, 2, "patch")
-            bcs.append(fem.dirichletbc(self._uz, dofs, sub))
+            for facet_name in top:
+                dofs, sub = self._dofs(Vu, 2, facet_name)
+                bcs.append(fem.dirichletbc(self._uz, dofs, sub))
         if VT is not None:
-            self._T_bottom = fem.Constant(self.mesh, PETSc.ScalarType(self.cfg.T_core))
-            dofs, _ = self._dofs(VT, None, "bottom")
-            bcs.append(fem.dirichletbc(self._T_bottom, dofs, VT))
-            dofs, _ = self._dofs(VT, None, "patch")
-            bcs.append(fem.dirichletbc(self.T_patch, dofs, VT))
+            if bnd.bottom_temperature == "core":
+                self._T_bottom = fem.Constant(self.mesh, PETSc.ScalarType(self.cfg.T_core))
+                dofs, _ = self._dofs(VT, None, "bottom")
+                bcs.append(fem.dirichletbc(self._T_bottom, dofs, VT))
+            for facet_name in top:
+                dofs, _ = self._dofs(VT, None, facet_name)
+                bcs.append(fem.dirichletbc(self.T_patch, dofs, VT))
         return bcs
 
     # ------------------------------------------------------------------- state
     def initialise(self):
-        """u = 0, ϑ = ϑ_core everywhere."""
+        """u = 0, ϑ = T_initial (default ϑ_core) everywhere."""
         for f in (self.w, self.w_n, self.w_nm1):
             f.x.array[:] = 0.0
             if self.fields.T_space is not None:
-                self._T_dofs_set(f, self.cfg.T_core)
+                self._T_dofs_set(f, self.cfg.T_initial)
             f.x.scatter_forward()
 
     def _T_dofs_set(self, f, value):
