@@ -28,6 +28,7 @@ __all__ = [
     "apply_lifting",
     "set_bc",
     "quadrature_points",
+    "write_meshtags",
     "versions",
 ]
 
@@ -156,6 +157,14 @@ def quadrature_points(cell: str, degree: int) -> np.ndarray:
     except TypeError:  # pragma: no cover - older signature
         pts, _ = basix.make_quadrature(basix.QuadratureType.Default, ct, degree)
     return np.asarray(pts)
+
+
+def write_meshtags(xdmf, tags, mesh) -> None:
+    """Write mesh tags to an open XDMFFile (0.9 also wants the geometry)."""
+    try:  # 0.9
+        xdmf.write_meshtags(tags, mesh.geometry)
+    except TypeError:  # 0.5
+        xdmf.write_meshtags(tags)
 
 
 def versions() -> dict:

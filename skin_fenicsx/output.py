@@ -132,7 +132,7 @@ class FieldWriter:
         self.problem = problem
         self.file = io.XDMFFile(comm, str(path), "w")
         self.file.write_mesh(mesh)
-        self.file.write_meshtags(problem.geometry.cell_tags)
+        compat.write_meshtags(self.file, problem.geometry.cell_tags, mesh)
         T = problem.temperature()
         self.T_C = fem.Function(T.function_space, name="temperature_C") if T is not None else None
         self.cell_fields = {}
