@@ -19,6 +19,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="run directory (default: results/<scene name>)")
     r.add_argument("--overwrite", action="store_true",
                    help="replace the results of an earlier run in the output directory")
+    r.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                   help="continue the interrupted run in RUN_DIR from its checkpoint")
     r.add_argument("--quiet", action="store_true", help="no progress lines")
     v = sub.add_parser("validate", help="check a config without running it")
     v.add_argument("config", type=Path)
@@ -26,6 +28,8 @@ def _parser() -> argparse.ArgumentParser:
     m.add_argument("config", type=Path)
     m.add_argument("--output", "-o", type=Path, default=None,
                    help="mesh file (default: meshes/<scene name>.msh)")
+    g = sub.add_parser("plot", help="redraw the PNG figures of a run directory")
+    g.add_argument("run_dir", type=Path, metavar="RUN_DIR")
     return p
 
 
@@ -37,8 +41,26 @@ def _fail(msg: str, code: int = 2) -> int:
     return code
 
 
+def _plot(run_dir: Path) -> int:
+    """Figures of a finished (or stopped) run, from its files only; no MPI."""
+    if not (run_dir / "summary.json").is_file() and not (run_dir / "probes.csv").is_file():
+        print(f"skin-fenicsx: error: {run_dir} is not a run directory (no summary.json "
+              f"or probes.csv)", file=sys.stderr)
+        return 2
+    from .plots import plot_run
+
+    files = plot_run(run_dir)
+    for f in files:
+        print(f"wrote {f}")
+    if not files:
+        print(f"{run_dir}: nothing to plot (no probes.csv, no section_t*.npz)")
+    return 0
+
+
 def main(argv=None) -> int:
     args = _parser().parse_args(argv)
+    if args.command == "plot":
+        return _plot(args.run_dir)
     from .config import ConfigError, load_config
 
     try:
@@ -62,16 +84,22 @@ def main(argv=None) -> int:
             print(f"wrote {out}: {geo.num_cells()} cells {geo.cells_per_layer()}")
         return 0
 
+    from .checkpoint import CheckpointError
     from .output import OutputExists
-    from .scene import SceneFailed, run_scene
+    from .scene import SceneFailed, SceneInterrupted, run_scene
 
-    outdir = args.output or Path("results") / cfg.name
+    if args.resume is not None and args.output is not None and args.output != args.resume:
+        return _fail("--resume continues in its own run directory; drop --output")
+    outdir = args.resume or args.output or Path("results") / cfg.name
     try:
-        run_scene(cfg, outdir, overwrite=args.overwrite, quiet=args.quiet)
-    except OutputExists as exc:
+        run_scene(cfg, outdir, overwrite=args.overwrite, quiet=args.quiet,
+                  resume=args.resume is not None)
+    except (OutputExists, CheckpointError) as exc:
         return _fail(str(exc))
     except SceneFailed as exc:
         return _fail(str(exc), code=3)
+    except SceneInterrupted as exc:
+        return _fail(str(exc), code=130)
     return 0
 
 

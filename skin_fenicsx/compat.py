@@ -29,6 +29,7 @@ __all__ = [
     "set_bc",
     "quadrature_points",
     "write_meshtags",
+    "adjacency_array",
     "versions",
 ]
 
@@ -165,6 +166,18 @@ def write_meshtags(xdmf, tags, mesh) -> None:
         xdmf.write_meshtags(tags, mesh.geometry)
     except TypeError:  # 0.5
         xdmf.write_meshtags(tags)
+
+
+def adjacency_array(adj, ncols: int | None = None) -> np.ndarray:
+    """A dofmap/geometry dofmap as a 2D array (cells x dofs per cell).
+
+    0.5 returns an AdjacencyList, 0.9 a NumPy array already.
+    """
+    if isinstance(adj, np.ndarray):  # 0.9
+        return adj
+    offsets = adj.offsets  # 0.5
+    width = int(offsets[1] - offsets[0]) if ncols is None else ncols
+    return adj.array.reshape(-1, width)
 
 
 def versions() -> dict:

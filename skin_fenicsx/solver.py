@@ -198,6 +198,7 @@ class TimeStepper:
         self.check_J = check_J
         self.q = quadrature_degree
         self.dt_prev: float | None = None
+        self.dt_next: float | None = None
         self.total_cutbacks = 0
 
     def _next_stop(self, t):
@@ -223,8 +224,12 @@ class TimeStepper:
         return res, minJ, None
 
     def run(self, t0: float, dt0: float, step0: int = 0,
-            on_step: Callable[[StepRecord], None] | None = None) -> float:
-        """Advance from ``t0`` to ``t_end``; returns the final time."""
+            on_step: Callable[[StepRecord], None] | None = None,
+            should_stop: Callable[[], bool] | None = None) -> float:
+        """Advance from ``t0`` to ``t_end`` (or until ``should_stop()`` after a step).
+
+        Returns the time reached; ``self.dt_next`` is the step size it would try next.
+        """
         ts = self.tspec
         t, dt, step = t0, min(dt0, ts.dt_max), step0
         while t < ts.t_end - 1e-12:
@@ -257,4 +262,7 @@ class TimeStepper:
             base = dt if cut == 0 else h  # a step trimmed to land on a stop keeps dt
             easy = res.iterations <= ts.easy_newton and cut == 0
             dt = min(base * ts.growth, ts.dt_max) if easy else base
+            self.dt_next = dt
+            if should_stop is not None and should_stop():
+                break
         return t

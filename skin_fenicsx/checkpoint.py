@@ -1,0 +1,112 @@
+"""Checkpoints of the solver state that survive a change of the number of ranks.
+
+Each P1 degree of freedom is keyed by the gmsh input index of its mesh node and its
+component (u_x, u_y, u_z, ϑ), so a state saved on N ranks restores on M ranks.  Rank 0
+writes one ``.npz`` atomically (temporary name, then rename) beside a JSON record of
+the time stepper and of the outputs so far.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from . import compat
+from .output import atomic_write_text
+
+__all__ = ["StateKeys", "save_checkpoint", "load_checkpoint", "CheckpointError"]
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint is missing, damaged or belongs to another scene."""
+
+
+class StateKeys:
+    """Partition-independent keys of the owned dofs of a (mixed) P1 space."""
+
+    def __init__(self, W):
+        mesh = W.mesh
+        n_cells = mesh.topology.index_map(mesh.topology.dim).size_local + \
+            mesh.topology.index_map(mesh.topology.dim).num_ghosts
+        geo_dofs = compat.adjacency_array(mesh.geometry.dofmap)[:n_cells]
+        node_ids = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
+        n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
+        subspaces = self._components(W)
+        ncomp = len(subspaces)
+        keys = np.full(n_owned + W.dofmap.index_map.num_ghosts * W.dofmap.index_map_bs, -1,
+                       dtype=np.int64)
+        for comp, (space, bs, j) in enumerate(subspaces):
+            cell_dofs = compat.adjacency_array(space.dofmap.list)[:n_cells]
+            if bs > 1:  # a blocked (vector) space: dof = block * bs + j
+                cell_dofs = cell_dofs * bs + j
+            keys[cell_dofs.ravel()] = node_ids[geo_dofs.ravel()] * ncomp + comp
+        self.owned = np.arange(n_owned)
+        self.keys = keys
+        self.ncomp = ncomp
+        if np.any(keys[:n_owned] < 0):
+            raise CheckpointError("not every dof of the state space is a P1 vertex dof")
+
+    @staticmethod
+    def _components(W):
+        """(space whose dofmap gives parent indices, block size, component) per field."""
+        n_sub = W.num_sub_spaces
+        if n_sub == 0:  # scalar P1
+            return [(W, 1, 0)]
+        if W.dofmap.index_map_bs > 1:  # blocked vector P1
+            return [(W, W.dofmap.index_map_bs, j) for j in range(W.dofmap.index_map_bs)]
+        out = []
+        for i in range(n_sub):  # mixed: u components, then ϑ
+            Wi = W.sub(i)
+            if Wi.num_sub_spaces:
+                out += [(Wi.sub(j), 1, 0) for j in range(Wi.num_sub_spaces)]
+            else:
+                out.append((Wi, 1, 0))
+        return out
+
+
+def save_checkpoint(directory: Path, keys: StateKeys, functions: dict, meta: dict,
+                    comm=MPI.COMM_WORLD) -> None:
+    """Write ``functions`` (name -> dolfinx Function on the keyed space) and ``meta``."""
+    directory = Path(directory)
+    local_keys = keys.keys[keys.owned]
+    gathered_keys = comm.gather(local_keys, root=0)
+    arrays = {}
+    for name, f in functions.items():
+        vals = comm.gather(f.x.array[keys.owned].copy(), root=0)
+        if comm.rank == 0:
+            arrays[name] = np.concatenate(vals)
+    if comm.rank == 0:
+        directory.mkdir(parents=True, exist_ok=True)
+        all_keys = np.concatenate(gathered_keys)
+        order = np.argsort(all_keys)
+        tmp = directory / ".state.tmp.npz"
+        np.savez(tmp, keys=all_keys[order], **{k: v[order] for k, v in arrays.items()})
+        os.replace(tmp, directory / "state.npz")
+        atomic_write_text(directory / "meta.json", json.dumps(meta, indent=2, default=str))
+    comm.barrier()
+
+
+def load_checkpoint(directory: Path, keys: StateKeys, functions: dict) -> dict:
+    """Fill ``functions`` from a checkpoint; returns its ``meta`` record."""
+    directory = Path(directory)
+    try:
+        meta = json.loads((directory / "meta.json").read_text())
+        data = np.load(directory / "state.npz")
+    except (OSError, ValueError) as exc:
+        raise CheckpointError(f"no usable checkpoint in {directory}: {exc}") from None
+    saved = data["keys"]
+    mine = keys.keys
+    pos = np.searchsorted(saved, mine)
+    pos = np.clip(pos, 0, len(saved) - 1)
+    if mine.size and not np.array_equal(saved[pos], mine):
+        raise CheckpointError(f"checkpoint in {directory} does not match this mesh")
+    for name, f in functions.items():
+        if name not in data:
+            raise CheckpointError(f"checkpoint in {directory} has no field '{name}'")
+        f.x.array[:] = data[name][pos]
+        f.x.scatter_forward()
+    return meta
