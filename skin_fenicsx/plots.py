@@ -1,0 +1,226 @@
+"""Figures of a run, drawn from the files in its run directory only (matplotlib, Agg).
+
+* ``probes.png``: ϑ − ϑ_core at the probe points of line A-B (by default the four layer
+  centres) over time, the paper's Fig. 4d/5d (McBride et al. 2016);
+* ``section_t<t>.png``: ϑ, ‖σ‖ (logarithmic colour scale) and ‖E‖ on the symmetry plane
+  y = 0 in the deformed configuration, the paper's Fig. 4a-c, from ``section_t<t>.npz``.
+
+Nothing here imports dolfinx or MPI: ``skin-fenicsx plot RUN_DIR`` redraws the figures of
+a finished run, and the scene calls :func:`plot_run` on rank 0 at the end of a run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import LogNorm
+from matplotlib.figure import Figure
+
+__all__ = ["section_files", "load_section", "read_probes", "plot_probes", "plot_section", "plot_run", "plot_probe_comparison"]
+
+_LABELS = {"stratum_corneum": "stratum corneum", "viable_epidermis": "viable epidermis",
+           "dermis": "dermis", "subcutaneous_fat": "subcutaneous fat"}
+_DPI = 110
+
+
+def section_files(run_dir: Path) -> dict[float, Path]:
+    """{snapshot time: path} of the ``section_t<t>.npz`` files of a run, sorted by time
+    (the files sections.SectionSampler writes)."""
+    found = {}
+    for p in Path(run_dir).glob("section_t*.npz"):
+        try:
+            found[float(p.stem[len("section_t"):])] = p
+        except ValueError:
+            continue
+    return dict(sorted(found.items()))
+
+
+def load_section(path: Path) -> dict:
+    """The arrays of one section file as a plain dict."""
+    with np.load(path) as data:
+        return {k: data[k] for k in data.files}
+
+
+def _summary(run_dir: Path) -> dict:
+    p = Path(run_dir) / "summary.json"
+    return json.loads(p.read_text()) if p.is_file() else {}
+
+
+def read_probes(run_dir: Path) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """(t in s, {probe label: ϑ − ϑ_core in K}) from ``probes.csv``, or None if absent."""
+    p = Path(run_dir) / "probes.csv"
+    if not p.is_file():
+        return None
+    with open(p, newline="") as fh:
+        rows = list(csv.reader(fh))
+    if len(rows) < 2:
+        return None
+    head = rows[0]
+    data = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(head))
+    curves = {}
+    for j, name in enumerate(head[1:], start=1):
+        label = name[3:] if name.startswith("dT_") else name
+        label = label[:-2] if label.endswith("_K") else label
+        curves[label] = data[:, j]
+    return data[:, 0], curves
+
+
+def _save(fig: Figure, out: Path) -> Path:
+    out = Path(out)
+    FigureCanvasAgg(fig)
+    tmp = out.with_name(f".{out.stem}.tmp.png")
+    fig.savefig(tmp, dpi=_DPI)
+    tmp.replace(out)
+    return out
+
+
+def _probe_caption(summary: dict, labels) -> dict[str, str]:
+    depths = summary.get("probe_depths_mm") or []
+    out = {}
+    for i, lab in enumerate(labels):
+        text = _LABELS.get(lab, lab)
+        if i < len(depths):
+            text += f" ({depths[i]:g} mm)"
+        out[lab] = text
+    return out
+
+
+def plot_probes(run_dir: Path, out: Path | None = None) -> Path | None:
+    """ϑ − ϑ_core at the probes over time; None when the run solved no temperature."""
+    run_dir = Path(run_dir)
+    probes = read_probes(run_dir)
+    if probes is None:
+        return None
+    t, curves = probes
+    summary = _summary(run_dir)
+    names = _probe_caption(summary, curves)
+    fig = Figure(figsize=(6.4, 4.2))
+    ax = fig.add_subplot()
+    for lab, y in curves.items():
+        ax.plot(t, y, label=names[lab])
+    ind = (summary.get("resolved_config") or {}).get("indenter") or {}
+    if "t_press" in ind:
+        ax.axvline(ind["t_press"], color="0.6", lw=0.8, ls=":")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel(r"$\vartheta - \vartheta_{core}$ [K]")
+    ax.set_title(f"{summary.get('scene', run_dir.name)}: line A-B, x = y = 0")
+    ax.set_xlim(t[0], t[-1] if t[-1] > t[0] else t[0] + 1)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, out or run_dir / "probes.png")
+
+
+def _interfaces(summary: dict) -> list[float]:
+    """Reference heights z (mm) of the layer interfaces and the top, from the summary."""
+    layers = (summary.get("resolved_config") or {}).get("layers") or []
+    th = [float(layer["thickness"]) for layer in layers]
+    if not th:
+        return []
+    H = sum(th)
+    return [H - d for d in np.cumsum([0.0] + th[:-1])]
+
+
+def _draw_interfaces(ax, sec: dict, heights) -> None:
+    z = sec["z"][:, 0]
+    for h in heights:
+        i = int(np.argmin(np.abs(z - h)))
+        if abs(z[i] - h) < 1e-6 * max(1.0, abs(h)):
+            ax.plot(sec["x_def"][i], sec["z_def"][i], color="w", lw=0.5, alpha=0.8)
+
+
+def _cell_mesh(sec: dict, name: str):
+    """Corners (vertex lines, deformed) and cell values (midline samples) of a DG0 field."""
+    vx, vz = sec["vertex_x"].astype(bool), sec["vertex_z"].astype(bool)
+    X = sec["x_def"][np.ix_(vz, vx)]
+    Z = sec["z_def"][np.ix_(vz, vx)]
+    C = sec[name][np.ix_(~vz, ~vx)]
+    return X, Z, C
+
+
+def plot_section(path: Path, out: Path | None = None, summary: dict | None = None) -> Path:
+    """ϑ, ‖σ‖ and ‖E‖ on the section of one ``section_t<t>.npz`` file (deformed)."""
+    path = Path(path)
+    sec = load_section(path)
+    summary = summary if summary is not None else _summary(path.parent)
+    panels = []
+    if "temperature_C" in sec:
+        panels.append(("temperature_C", r"$\vartheta$ [°C]", "inferno", False))
+    if "cauchy_stress_norm" in sec:
+        panels.append(("cauchy_stress_norm", r"$\|\sigma\|$ [N/mm²]", "viridis", True))
+    if "green_strain_norm" in sec:
+        panels.append(("green_strain_norm", r"$\|E\|$ [-]", "magma", False))
+    if not panels:
+        raise ValueError(f"{path}: no field to plot")
+    heights = _interfaces(summary)
+    xmax, zmax = float(sec["x"].max()), float(sec["z"].max())
+    fig = Figure(figsize=(6.4, 0.4 + 2.5 * len(panels)))
+    axes = [fig.add_subplot(len(panels), 1, k + 1) for k in range(len(panels))]
+    for ax, (name, label, cmap, log) in zip(axes, panels):
+        if name == "temperature_C":
+            m = ax.pcolormesh(sec["x_def"], sec["z_def"], sec[name], shading="gouraud", cmap=cmap)
+        else:
+            X, Z, C = _cell_mesh(sec, name)
+            norm = None
+            if log:
+                vmax = float(np.nanmax(C))
+                pos = C[C > 0]
+                vmin = max(float(pos.min()) if pos.size else vmax * 1e-6, vmax * 1e-6)
+                norm = LogNorm(vmin=vmin, vmax=vmax) if vmax > 0 else None
+                C = np.where(C > 0, C, vmin)
+            m = ax.pcolormesh(X, Z, C, shading="flat", cmap=cmap, norm=norm)
+        _draw_interfaces(ax, sec, heights)
+        fig.colorbar(m, ax=ax, label=label, fraction=0.04, pad=0.02)
+        ax.set_xlim(0.0, xmax)
+        ax.set_ylim(0.0, zmax)
+        ax.set_aspect("equal")
+        ax.set_ylabel("z [mm]")
+    axes[-1].set_xlabel("x [mm] (deformed, section y = 0)")
+    t = float(sec["t"])
+    axes[0].set_title(f"{summary.get('scene', path.parent.name)}: t = {t:g} s")
+    fig.tight_layout()
+    return _save(fig, out or path.with_suffix(".png"))
+
+
+def plot_run(run_dir: Path) -> list[Path]:
+    """All figures of a run directory; returns the files written."""
+    run_dir = Path(run_dir)
+    summary = _summary(run_dir)
+    written = []
+    p = plot_probes(run_dir)
+    if p is not None:
+        written.append(p)
+    for _, path in section_files(run_dir).items():
+        written.append(plot_section(path, summary=summary))
+    return written
+
+
+def plot_probe_comparison(runs: dict[str, Path], out: Path, reference: str | None = None) -> Path:
+    """Probe curves of several runs, one panel per probe (runs without ϑ are skipped)."""
+    data = {name: read_probes(d) for name, d in runs.items()}
+    data = {k: v for k, v in data.items() if v is not None}
+    if not data:
+        raise ValueError("none of the runs has probe curves")
+    first = next(iter(data.values()))[1]
+    labels = list(first)
+    captions = _probe_caption(_summary(next(iter(runs.values()))), labels)
+    fig = Figure(figsize=(9.0, 6.0))
+    axes = [fig.add_subplot(2, 2, k + 1) for k in range(len(labels))] if len(labels) <= 4 \
+        else [fig.add_subplot(len(labels), 1, k + 1) for k in range(len(labels))]
+    for ax, lab in zip(axes, labels):
+        for name, (t, curves) in data.items():
+            if lab not in curves:
+                continue
+            style = dict(color="k", lw=2.0, alpha=0.5) if name == reference else dict(lw=1.0)
+            ax.plot(t, curves[lab], label=name, **style)
+        ax.set_title(captions[lab], fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel(r"$\vartheta - \vartheta_{core}$ [K]")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, out)
