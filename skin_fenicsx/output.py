@@ -86,8 +86,10 @@ class ProbeSampler:
         cells = compat.colliding_cells(mesh, self.points)
         n_owned = mesh.topology.index_map(mesh.topology.dim).size_local
         # A point is evaluated by the lowest rank that owns a cell containing it.
-        mine = np.where((cells >= 0) & (cells < n_owned), mesh.comm.rank, mesh.comm.size)
-        owner = np.array(mesh.comm.allreduce(mine, op=MPI.MIN))
+        mine = np.where((cells >= 0) & (cells < n_owned), mesh.comm.rank,
+                        mesh.comm.size).astype(np.int64)
+        owner = np.empty_like(mine)
+        mesh.comm.Allreduce(mine, owner, op=MPI.MIN)  # elementwise (pickled MIN fails on arrays)
         missing = np.where(owner == mesh.comm.size)[0]
         if missing.size:
             raise ValueError(f"probe points outside the mesh: {self.points[missing].tolist()}")

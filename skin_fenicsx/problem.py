@@ -115,7 +115,8 @@ class SkinProblem:
 
     def _split(self):
         ph = self.cfg.physics
-        zero_u = ufl.as_vector((0.0, 0.0, 0.0))
+        # u = 0 as a mesh constant (3 numbers, not a field): Grad u needs a domain; F = I.
+        zero_u = fem.Constant(self.mesh, PETSc.ScalarType((0.0, 0.0, 0.0)))
         theta0 = self.material.theta0
         if ph.mechanics and ph.temperature:
             u, T = ufl.split(self.w)
