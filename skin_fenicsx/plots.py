@@ -179,7 +179,8 @@ def plot_section(path: Path, out: Path | None = None, summary: dict | None = Non
         ax.set_ylim(0.0, zmax)
         ax.set_aspect("equal")
         ax.set_ylabel("z [mm]")
-    axes[-1].set_xlabel("x [mm] (deformed, section y = 0)")
+    where = "deformed" if "u" in sec else "reference"
+    axes[-1].set_xlabel(f"x [mm] ({where} configuration, section y = {float(sec['y']):g})")
     t = float(sec["t"])
     axes[0].set_title(f"{summary.get('scene', path.parent.name)}: t = {t:g} s")
     fig.tight_layout()

@@ -43,8 +43,11 @@ def section_file(outdir: Path, t: float) -> Path:
 class PointEvaluator:
     """Values of a function (any value size) at fixed points, the same on every rank.
 
-    Each point is evaluated by the lowest rank that owns a cell containing it; the
-    results are summed over ranks (the others contribute zeros).
+    Each point is evaluated by the lowest rank with a local cell (owned or ghost) that
+    contains it; the results are summed over ranks (the others contribute zeros).  Ghost
+    cells count because a point on a partition boundary may be found first in a ghost
+    cell on every rank; the functions evaluated must have up-to-date ghost values
+    (``scatter_forward``), as the problem's and FieldWriter's copies do.
     """
 
     def __init__(self, mesh, points: np.ndarray):
@@ -52,8 +55,7 @@ class PointEvaluator:
         self.points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
         cells = compat.colliding_cells(mesh, self.points)
         comm = mesh.comm
-        n_owned = mesh.topology.index_map(mesh.topology.dim).size_local
-        mine = np.where((cells >= 0) & (cells < n_owned), comm.rank, comm.size).astype(np.int64)
+        mine = np.where(cells >= 0, comm.rank, comm.size).astype(np.int64)
         owner = np.empty_like(mine)
         comm.Allreduce(mine, owner, op=MPI.MIN)  # buffer reduction: elementwise minimum
         missing = np.where(owner == comm.size)[0]
