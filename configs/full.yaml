@@ -1,0 +1,34 @@
+# The full model (McBride et al. 2016, section 6.1): the hot rigid flat indenter presses
+# 3 mm into the four-layer quarter block over 25 s at 90 °C (stage I), then retracts over
+# 25 s at 37 °C (stage II).  Every physics term is on; the Newton-cooling area ratio is
+# 'none', as the paper computed ("we have not considered the geometric nonlinearity in the
+# Neumann boundary condition (4)").  Temperatures in °C.
+#
+# Paper resolution: 24 x 24 Q1 hexahedra in plane (0.5 mm, 2 across the 1 mm quarter
+# patch) and 36 through the thickness; 25*25*37 nodes x 4 = 92,500 dofs.  The paper's
+# extra 72 x 72 refinement of the stratum corneum top is not reproduced (one conforming
+# hexahedral block cannot refine only its top layer; see the model specification).
+# This is hours of wall time on one core: for quick looks use configs/demo.yaml.
+name: full
+layers:   # Table 1 values; cells through each layer (2 + 4 + 10 + 20 = 36)
+  - {name: stratum_corneum, cells: 2}
+  - {name: viable_epidermis, cells: 4}
+  - {name: dermis, cells: 10}
+  - {name: subcutaneous_fat, cells: 20}
+mesh:
+  cell_type: hexahedron
+  patch_cells: 2
+  outer_cells: 22
+  outer_progression: 1.0
+indenter: {half_width: 1.0, depth: 3.0, t_press: 25.0, t_release: 50.0,
+           T_press: 90.0, T_release: 37.0}
+physics:
+  mechanics: true
+  temperature: true
+  thermoelastic_heating: true
+  duhamel_pullback: true
+  perfusion: true
+  metabolism: true
+  area_ratio: none      # as the paper computed
+time: {t_end: 50.0, dt_max: 0.5}
+output: {fields_at: [25.0, 50.0]}

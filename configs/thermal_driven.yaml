@@ -1,0 +1,27 @@
+# Thermally driven problem (McBride et al. 2016, section 6.2): the indenter does not move
+# (u_z = 0 on the patch throughout), its thermal loading is that of the full model:
+# 90 °C in stage I (0-25 s), 37 °C in stage II (25-50 s).  Deformation comes from
+# thermal expansion only.  Mesh and physics as configs/full.yaml.  Temperatures in °C.
+name: thermal_driven
+layers:
+  - {name: stratum_corneum, cells: 2}
+  - {name: viable_epidermis, cells: 4}
+  - {name: dermis, cells: 10}
+  - {name: subcutaneous_fat, cells: 20}
+mesh:
+  cell_type: hexahedron
+  patch_cells: 2
+  outer_cells: 22
+  outer_progression: 1.0
+indenter: {half_width: 1.0, depth: 0.0, t_press: 25.0, t_release: 50.0,
+           T_press: 90.0, T_release: 37.0}
+physics:
+  mechanics: true
+  temperature: true
+  thermoelastic_heating: true
+  duhamel_pullback: true
+  perfusion: true
+  metabolism: true
+  area_ratio: none      # as the paper computed
+time: {t_end: 50.0, dt_max: 0.5}
+output: {fields_at: [25.0, 50.0]}
