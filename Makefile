@@ -9,7 +9,7 @@ export OMPI_MCA_rmaps_base_oversubscribe := 1
 export OPENBLAS_NUM_THREADS := 1
 export OMP_NUM_THREADS := 1
 MPIRUN ?= mpirun -n $(NP)
-STAMP := $(shell date +%Y%m%d-%H%M%S)
+STAMP ?= $(shell date +%Y%m%d-%H%M%S)
 
 .PHONY: setup demo test test-serial test-mpi test-slow test-other-debian verify bench clean-results
 

@@ -142,6 +142,7 @@ class TimeSpec:
 
 @dataclass(frozen=True)
 class SolverSpec:
+    """Newton and linear solver settings (stacks: see skin_fenicsx/linsolve.py)."""
     linear: str = "mumps"  # "mumps" or "fieldsplit"
     quadrature_degree: int = 2
     rtol: float = 1e-8  # Newton: per field, relative to the first residual
@@ -151,6 +152,12 @@ class SolverSpec:
     linesearch: str = "basic"  # petsc SNES line search: basic, bt, l2
     ksp_rtol: float = 1e-10
     monitor: bool = False
+    reuse: bool = False  # keep LU factors / AMG set-up across Newton iterations and steps
+    refresh_its: int = 10  # rebuild the kept preconditioner after a solve needing more
+    ew: bool = False  # Eisenstat-Walker forcing terms (Krylov stacks only)
+    ksp_max_it: int = 200
+    mumps_ordering: str = "auto"  # auto, amd, scotch, pord, metis, ptscotch, parmetis
+    mumps_blr: float = 0.0  # > 0: block low-rank MUMPS factors at this accuracy (with reuse)
 
 
 @dataclass(frozen=True)
@@ -242,6 +249,11 @@ class _Reader:
 
 def _coerce(r: _Reader, key: str, value: Any, kind):
     if kind is float:
+        if isinstance(value, str):  # YAML 1.1 reads 1e-6 (no dot) as a string
+            try:
+                value = float(value)
+            except ValueError:
+                r.fail(key, value, "expected a number")
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             r.fail(key, value, "expected a number")
         value = float(value)
@@ -269,6 +281,9 @@ def _coerce(r: _Reader, key: str, value: Any, kind):
 
 def _positive(x):
     return x > 0
+
+
+_MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
 
 
 def _temperature(r: _Reader, name: str, default_c: float) -> float:
@@ -444,7 +459,22 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
                          why="must be one of basic, bt, l2, cp"),
         ksp_rtol=r.get("ksp_rtol", float, d.ksp_rtol, **pos),
         monitor=r.get("monitor", bool, d.monitor),
+        reuse=r.get("reuse", bool, d.reuse),
+        refresh_its=r.get("refresh_its", int, d.refresh_its, **pos),
+        ew=r.get("ew", bool, d.ew),
+        ksp_max_it=r.get("ksp_max_it", int, d.ksp_max_it, **pos),
+        mumps_ordering=r.get("mumps_ordering", str, d.mumps_ordering,
+                             check=lambda v: v in _MUMPS_ORDERINGS,
+                             why="must be one of " + ", ".join(_MUMPS_ORDERINGS)),
+        mumps_blr=r.get("mumps_blr", float, d.mumps_blr, check=lambda v: 0 <= v < 1,
+                        why="must lie in [0, 1)"),
     )
+    if solver.mumps_blr > 0 and not solver.reuse:
+        r.fail("solver.mumps_blr", solver.mumps_blr,
+               "approximate (BLR) factors need solver.reuse: true, whose GMRES corrects them")
+    if solver.ew and solver.linear == "mumps" and not solver.reuse:
+        r.fail("solver.ew", solver.ew, "Eisenstat-Walker needs a Krylov stack "
+               "(solver.linear: fieldsplit, or mumps with solver.reuse: true)")
     r.finish()
 
     r = _Reader(source, "output", top.data.get("output"))

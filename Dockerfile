@@ -1,0 +1,17 @@
+# skin_fenicsx in a container: the same Debian release and packages as CI, installed
+# by the same setup script the README's commands use.
+#   docker build -t skin-fenicsx .
+#   docker run --rm -v "$PWD/results:/app/results" skin-fenicsx            # the demo
+#   docker run --rm -v "$PWD/results:/app/results" skin-fenicsx \
+#       mpirun -n 2 skin-fenicsx run configs/full.yaml --output results/full
+FROM debian:bookworm-slim
+ENV DEBIAN_FRONTEND=noninteractive \
+    OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
+    OMPI_MCA_rmaps_base_oversubscribe=1 OPENBLAS_NUM_THREADS=1 \
+    PATH=/opt/venv/bin:$PATH
+RUN apt-get update && apt-get install -y --no-install-recommends make git ca-certificates \
+    && rm -rf /var/lib/apt/lists/*
+WORKDIR /app
+COPY . /app
+RUN scripts/setup.sh /opt/venv && rm -rf /var/lib/apt/lists/*
+CMD ["make", "demo", "VENV=/opt/venv"]

@@ -1,0 +1,118 @@
+"""Bad input: one clear message naming file, key path and value; no traceback, no output."""
+
+import subprocess
+import sys
+import textwrap
+
+import pytest
+
+from conftest import CONFIGS
+from skin_fenicsx.config import ConfigError, config_from_dict, load_config
+
+GOOD = (CONFIGS / "demo.yaml").read_text()
+
+# (yaml text, words that must all appear in the message)
+CASES = {
+    "unknown top key with suggestion": ("name: x\nphysiks: {mechanics: true}\n",
+                                        ["physiks", "did you mean 'physics'"]),
+    "unknown nested key": ("time: {dt_mx: 0.5}\n", ["time.dt_mx", "did you mean 'dt_max'"]),
+    "unknown layer key": ("layers: [{name: dermis, thicknes: 1.0}]\n",
+                          ["layers[0].thicknes", "did you mean 'thickness'"]),
+    "nu at 0.5": ("layers: [{name: dermis, nu: 0.5}]\n", ["layers[0].nu", "0.5"]),
+    "nu below -1": ("layers: [{name: dermis, nu: -1.0}]\n", ["layers[0].nu", "-1.0"]),
+    "negative thickness": ("layers: [{name: dermis, thickness: -1.5}]\n",
+                           ["layers[0].thickness", "-1.5", "positive"]),
+    "zero modulus": ("layers: [{name: dermis, E: 0}]\n", ["layers[0].E", "0.0", "positive"]),
+    "negative conductivity": ("layers: [{name: fat, thickness: 1, E: 1, nu: 0.3, rho: 1e-6, "
+                              "k0: -0.2, c: 3e6, omega_b: 0, q_met: 0, alpha: 0}]\n",
+                              ["layers[0].k0", "-0.2"]),
+    "zero heat capacity": ("layers: [{name: dermis, c: 0.0}]\n", ["layers[0].c", "0.0"]),
+    "zero time step": ("time: {dt_max: 0}\n", ["time.dt_max", "0.0", "positive"]),
+    "negative time step": ("time: {dt_initial: -0.1}\n", ["time.dt_initial", "-0.1"]),
+    "temperature below 0 K": ("surface: {T_ext: -300}\n", ["surface.T_ext", "-300", "absolute zero"]),
+    "core temperature below 0 K": ("T_core: -274\n", ["T_core", "-274", "absolute zero"]),
+    "patch larger than block": ("indenter: {half_width: 13.0}\n",
+                                ["indenter.half_width", "13.0", "does not fit"]),
+    "stages out of order": ("indenter: {t_press: 30.0, t_release: 20.0}\n",
+                            ["indenter.t_release", "20.0", "after stage I"]),
+    "wrong type string for number": ("time: {dt_max: fast}\n", ["time.dt_max", "'fast'", "number"]),
+    "wrong type bool": ("physics: {mechanics: 'yes'}\n", ["physics.mechanics", "'yes'", "true or false"]),
+    "wrong type integer": ("mesh: {patch_cells: 2.5}\n", ["mesh.patch_cells", "2.5", "integer"]),
+    "section not a mapping": ("time: 5\n", ["time", "5", "mapping"]),
+    "layers not a list": ("layers: dermis\n", ["layers", "'dermis'", "list"]),
+    "missing required key of a new layer": ("layers: [{name: muscle, thickness: 2.0}]\n",
+                                            ["layers[0].", "required key is missing"]),
+    "missing layer name": ("layers: [{thickness: 2.0}]\n", ["layers[0].name", "required"]),
+    "bad choice": ("mesh: {cell_type: prism}\n", ["mesh.cell_type", "'prism'", "hexahedron"]),
+    "bad area ratio": ("physics: {area_ratio: exact}\n", ["physics.area_ratio", "'exact'"]),
+    "missing mesh file": ("mesh: {file: no_such_mesh.msh}\n",
+                          ["mesh.file", "no_such_mesh.msh", "does not exist"]),
+    "no field solved": ("physics: {mechanics: false, temperature: false}\n",
+                        ["physics", "at least one"]),
+    "probe outside block": ("output: {probe_depths: [0.01, 7.0]}\n",
+                            ["output.probe_depths", "7.0"]),
+    "malformed yaml": ("time: {dt_max: 0.5\nname: x\n", ["malformed YAML", "line"]),
+    "top level not a mapping": ("- a\n- b\n", ["top level", "mapping"]),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_bad_config_is_named_in_one_message(tmp_path, name):
+    text, words = CASES[name]
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        load_config(path)
+    msg = str(exc.value)
+    assert msg.startswith(str(path)), msg
+    for w in words:
+        assert w in msg, f"{w!r} not in {msg!r}"
+    assert "\n" not in msg
+
+
+def test_good_configs_load():
+    for path in sorted(CONFIGS.glob("*.yaml")):
+        cfg = load_config(path)
+        assert cfg.layers and cfg.time.dt_max > 0
+
+
+def test_unreadable_config(tmp_path):
+    path = tmp_path / "dir.yaml"
+    path.mkdir()
+    with pytest.raises(ConfigError, match="does not exist|cannot read"):
+        load_config(path)
+
+
+def test_celsius_converted_to_kelvin_at_the_boundary():
+    cfg = config_from_dict({"T_core": 36.0, "surface": {"T_ext": 20.0},
+                            "indenter": {"T_press": 80.0}})
+    assert cfg.T_core == pytest.approx(309.15)
+    assert cfg.T_initial == pytest.approx(309.15)
+    assert cfg.surface.T_ext == pytest.approx(293.15)
+    assert cfg.indenter.T_press == pytest.approx(353.15)
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("command", ["run", "validate"])
+def test_cli_reports_bad_config_without_traceback_or_output(tmp_path, command):
+    path = tmp_path / "bad.yaml"
+    path.write_text(GOOD + "\ntime: {dt_max: -1}\n")  # a later duplicate key wins in YAML
+    out = tmp_path / "out"
+    args = [sys.executable, "-m", "skin_fenicsx", command, str(path)]
+    if command == "run":
+        args += ["--output", str(out)]
+    proc = subprocess.run(args, capture_output=True, text=True, cwd=tmp_path)
+    assert proc.returncode == 2
+    err = proc.stderr.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and "time.dt_max" in err[0] and "-1" in err[0]
+    assert "Traceback" not in proc.stderr
+    assert not out.exists() and not (tmp_path / "results").exists()
+
+
+@pytest.mark.serial
+def test_cli_validate_accepts_a_good_config(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "skin_fenicsx", "validate",
+                           str(CONFIGS / "demo.yaml")], capture_output=True, text=True,
+                          cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "valid scene 'demo'" in proc.stdout
