@@ -11,7 +11,7 @@ export OMP_NUM_THREADS := 1
 MPIRUN ?= mpirun -n $(NP)
 STAMP ?= $(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: setup demo test test-serial test-mpi test-slow test-other-debian verify bench clean-results
+.PHONY: setup demo test test-slow test-other-debian compare-releases verify bench
 
 setup:
 	@scripts/setup.sh $(VENV)
@@ -31,6 +31,12 @@ test-slow: setup
 ## The same suite against the other Debian release's FEniCSx, in a debootstrap root
 test-other-debian:
 	@scripts/other_debian.sh run bash -c 'scripts/setup.sh "$$SKIN_VENV" && scripts/run_tests.sh "$$SKIN_VENV/bin/python" "mpirun -n $(NP)"'
+
+## The demo under the other release, compared with this host's results/demo-ci
+compare-releases: setup
+	@test -d results/demo-ci || $(MAKE) demo STAMP=ci
+	@scripts/other_debian.sh run bash -c 'scripts/setup.sh "$$SKIN_VENV" >/dev/null && rm -rf "results/demo-ci-$$SKIN_OTHER_DEBIAN" && mpirun -n $(NP) "$$SKIN_VENV/bin/skin-fenicsx" run configs/demo.yaml --quiet --output "results/demo-ci-$$SKIN_OTHER_DEBIAN"'
+	$(PY) scripts/compare_runs.py results/demo-ci results/demo-ci-$$(scripts/other_debian.sh suite)
 
 verify: setup
 	$(PY) scripts/verify.py
