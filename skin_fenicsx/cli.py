@@ -75,7 +75,6 @@ def main(argv=None) -> int:
     from mpi4py import MPI
 
     if args.command == "mesh":
-        from .scene import build_problem
         from .geometry import block_spec_from_config, create_geometry
 
         out = args.output or Path("meshes") / f"{cfg.name}.msh"

@@ -118,3 +118,17 @@ def test_cli_missing_config_is_a_clear_error(tmp_path):
     assert str(missing) in proc.stderr and "does not exist" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "results").exists()
+
+
+def test_mesh_file_round_trip(demo_config, shared_tmp):
+    """A mesh written by the builder reads back with the same layers and faces."""
+    spec = block_spec_from_config(demo_config)
+    path = shared_tmp / "block.msh"
+    built = create_geometry(spec, write_to=path)
+    MPI.COMM_WORLD.barrier()
+    read = create_geometry(spec, mesh_file=path)
+    assert read.num_cells() == built.num_cells()
+    assert read.cells_per_layer() == built.cells_per_layer()
+    one = fem.Constant(read.mesh, 1.0)
+    ds = read.ds(1)
+    assert _integral(one * ds(FACETS["patch"])) == pytest.approx(1.0, rel=1e-12)
