@@ -18,7 +18,7 @@ from petsc4py import PETSc
 from . import compat
 from .config import Config, Indenter
 from .geometry import FACETS, Geometry
-from .weakform import Material, Switches, coupled_residual
+from .weakform import Material, coupled_residual
 
 __all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
 
@@ -53,9 +53,7 @@ class SkinProblem:
         mesh = geometry.mesh
         self.mesh = mesh
         ph = cfg.physics
-        self.switches = Switches(**{k: getattr(ph, k) for k in (
-            "mechanics", "temperature", "thermoelastic_heating", "duhamel_pullback",
-            "perfusion", "metabolism", "area_ratio")})
+        self.switches = ph
         cell = compat.cell_name(mesh)
         el_u = compat.lagrange_element(cell, 1, shape=(3,))
         el_T = compat.lagrange_element(cell, 1)

@@ -12,6 +12,7 @@ from typing import Any
 import ufl
 
 from . import constitutive as cm
+from .config import Physics
 
 __all__ = ["Material", "Switches", "coupled_residual"]
 
@@ -37,16 +38,8 @@ class Material:
         return self.rho * self.c
 
 
-@dataclass(frozen=True)
-class Switches:
-    """Which terms enter the residual (the model's physics switches)."""
-    mechanics: bool = True
-    temperature: bool = True
-    thermoelastic_heating: bool = True
-    duhamel_pullback: bool = True
-    perfusion: bool = True
-    metabolism: bool = True
-    area_ratio: str = "nanson"
+#: The physics switches of a scene are the residual's switches (one record, in config).
+Switches = Physics
 
 
 def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_cool,
