@@ -1,10 +1,11 @@
 # skin_fenicsx in a container: the same Debian release and packages as CI, installed
 # by the same setup script the README's commands use.
-#   docker build -t skin-fenicsx .
+#   docker build -t skin-fenicsx .          (--build-arg DEBIAN_RELEASE=trixie for Debian 13)
 #   docker run --rm -v "$PWD/results:/app/results" skin-fenicsx            # the demo
 #   docker run --rm -v "$PWD/results:/app/results" skin-fenicsx \
 #       mpirun -n 2 skin-fenicsx run configs/full.yaml --output results/full
-FROM debian:bookworm-slim
+ARG DEBIAN_RELEASE=bookworm
+FROM debian:${DEBIAN_RELEASE}-slim
 ENV DEBIAN_FRONTEND=noninteractive \
     OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 \
     OMPI_MCA_rmaps_base_oversubscribe=1 OPENBLAS_NUM_THREADS=1 \
