@@ -108,8 +108,13 @@ def _bb_tree(mesh, dim):
 
 
 def colliding_cells(mesh, points: np.ndarray) -> np.ndarray:
-    """For each point (N x 3), one local cell that contains it, or -1."""
+    """For each point (N x 3), one local cell that contains it, or -1.
+
+    An owned cell is preferred to a ghost: a point on a face between two ranks' cells
+    must be claimed by a rank that owns one of them (see output.ProbeSampler).
+    """
     tdim = mesh.topology.dim
+    n_owned = mesh.topology.index_map(tdim).size_local
     tree = _bb_tree(mesh, tdim)
     points = np.ascontiguousarray(points, dtype=np.float64)
     if hasattr(dolfinx.geometry, "compute_collisions_points"):  # 0.9
@@ -119,9 +124,10 @@ def colliding_cells(mesh, points: np.ndarray) -> np.ndarray:
     colliding = dolfinx.geometry.compute_colliding_cells(mesh, candidates, points)
     cells = np.full(len(points), -1, dtype=np.int32)
     for i in range(len(points)):
-        links = colliding.links(i)
+        links = np.asarray(colliding.links(i))
         if len(links) > 0:
-            cells[i] = links[0]
+            owned = links[links < n_owned]
+            cells[i] = owned[0] if len(owned) else links[0]
     return cells
 
 
