@@ -1,0 +1,588 @@
+"""Verification helpers: manufactured solutions, error norms, rates, Taylor test, energy.
+
+Manufactured solutions (MMS) for the fully coupled problem are written once, in UFL, as
+functions of the reference coordinates X and a time constant.  The body force, the heat
+supply, the traction and the surface flux data are derived from those same expressions
+with the constitutive functions of :mod:`skin_fenicsx.constitutive` (UFL ``diff``,
+``grad``, ``div``), so the solver and the data share one definition of the model.
+
+Two families of exact solutions are used:
+
+* :func:`smooth_solution` — smooth in X (sines and cosines), affine in t: the spatial
+  study.  Its sources use the backward-Euler difference of the exact solution, which for
+  an affine time dependence is the exact rate, so one step has no time error.
+* :func:`affine_solution` — affine in X, non-polynomial in t: the time study.  Its sources
+  use the exact time derivative, and the spatial error is (nearly) zero because P1/Q1
+  reproduce affine fields.
+
+Boundary data of :class:`ManufacturedProblem`: on the top face Z = 1 the exact traction
+P N and the exact outward heat flux Q·N, the latter split into Newton cooling with the
+Nanson area ratio (computed from the discrete u) plus the remaining flux data; on the
+other five faces u and ϑ are the exact solution (Dirichlet).
+
+Units: mm, s, N, K.  Every reduction is over the mesh communicator.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import ufl
+from dolfinx import fem, mesh as dmesh
+import dolfinx.fem.petsc as fem_petsc
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from . import compat
+from . import constitutive as cm
+from .config import SolverSpec
+from .solver import NewtonSolver
+from .weakform import Material, Switches, coupled_residual
+
+__all__ = ["MMSParameters", "MMS_PARAMETERS", "MMS_SOLVER", "smooth_solution",
+           "affine_solution", "manufactured_data", "ManufacturedProblem", "unit_cube",
+           "observed_rates", "spatial_level", "spatial_study", "temporal_study", "taylor_test",
+           "newton_orders", "quadratic_tail", "deformed_heated_state", "tangent_check",
+           "energy_balance", "block_indices", "global_sum", "dirichlet_reaction"]
+
+TOP = 1  # facet tag of the top face Z = 1 of the unit cube
+
+
+@dataclass(frozen=True)
+class MMSParameters:
+    """Material and surface values of the manufactured solutions (dermis-like).
+
+    E, ν, ρ, c, k0 are the dermis values of Table 1 (McBride et al. 2016).  Four values
+    are scaled up so that each term is a fair part of the balance on a 1 mm cube:
+    α (×10), ω_b (×100), q_met (×1000), h (×50).
+    """
+    E: float = 10.2  # N/mm²
+    nu: float = 0.48
+    rho: float = 1116e-9  # kg/mm³
+    c: float = 3300e3  # N mm/(kg K)
+    k0: float = 0.445  # N/(s K)
+    omega_b: float = 0.125  # 1/s
+    q_met: float = 0.368  # N/(mm² s)
+    alpha: float = 1e-3  # 1/K
+    rho_b: float = 1060e-9
+    c_b: float = 3770e3
+    T_art: float = 310.15  # K
+    T0: float = 310.15  # K, reference temperature ϑ0
+    h: float = 0.4  # N/(mm s K)
+    T_ext: float = 298.15  # K
+
+
+MMS_PARAMETERS = MMSParameters()
+#: Newton settings of the MMS solves: tight, so that the algebraic error is far below
+#: the discretisation error on the finest mesh.
+MMS_SOLVER = SolverSpec(rtol=1e-11, atol_u=1e-12, atol_T=1e-13, max_it=20)
+ALL_TERMS = Switches()  # every term of the model on, Nanson area ratio
+
+
+# ---------------------------------------------------------------- exact solutions
+def smooth_solution(X, t, T0, amplitude: float = 1.0):
+    """(u, ϑ) smooth in X, affine in t; ‖Grad u‖ ≈ 0.2, ϑ spans about 20 K at t = 1 s.
+
+    ``amplitude`` scales u and ϑ − ϑ0 (1 for the published study).
+    """
+    pi = ufl.pi
+    x, y, z = X[0], X[1], X[2]
+    g = amplitude * (1.0 + 0.5 * t)
+    u = g * ufl.as_vector((
+        0.03 * ufl.sin(pi * y) * (1.0 + z) + 0.02 * x * x,
+        0.04 * ufl.sin(pi * z) * ufl.cos(0.5 * pi * x),
+        -0.035 * (1.0 + x) * ufl.sin(0.5 * pi * y) + 0.025 * z * z))
+    theta = T0 + g * (4.0 * ufl.sin(0.5 * pi * x) * (1.0 + y) - 3.0 * ufl.cos(pi * z) * (1 - 0.3 * y))
+    return u, theta
+
+
+_G = ((0.10, 0.06, -0.04), (-0.05, 0.12, 0.03), (0.04, -0.03, -0.14))
+_A = (6.0, -4.0, 7.0)
+
+
+def affine_solution(X, t, T0):
+    """(u, ϑ) affine in X (a homogeneous deformation, a linear temperature), smooth in t."""
+    G = ufl.as_matrix(_G)
+    a = ufl.as_vector(_A)
+    u = (1.0 + 0.8 * ufl.sin(2.0 * t)) * (G * X)
+    theta = T0 + (1.0 - 0.5 * ufl.cos(3.0 * t)) * ufl.dot(a, X) + 2.0 * ufl.exp(-t)
+    return u, theta
+
+
+def mms_material(mesh, p: MMSParameters = MMS_PARAMETERS) -> Material:
+    c = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
+    return Material(E=c(p.E), nu=c(p.nu), rho=c(p.rho), c=c(p.c), k0=c(p.k0),
+                    omega_b=c(p.omega_b), q_met=c(p.q_met), alpha=c(p.alpha),
+                    rho_b=c(p.rho_b), c_b=c(p.c_b), theta_art=c(p.T_art), theta0=c(p.T0))
+
+
+def manufactured_data(u, theta, u_rate, theta_rate, mat: Material, sw: Switches, N, h,
+                      theta_ext):
+    """Sources and boundary data that make (u, ϑ) solve the model (strong form).
+
+    ``u_rate``/``theta_rate`` are the rates used in the energy balance (exact or the
+    backward-Euler difference).  Returns a dict: body_force B = −Div P, heat supply
+    r = c_F ϑ̇ + Div Q − J q + H_e (per reference volume), traction P N, and the flux data
+    Q·N − h a (ϑ − ϑ_ext) that completes Newton cooling on the top face.
+    """
+    F = ufl.variable(ufl.Identity(3) + ufl.grad(u))
+    J, C = ufl.det(F), F.T * F
+    th = ufl.variable(theta)
+    lmbda, mu = cm.lame_parameters(mat.E, mat.nu)
+    P = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
+    Q = cm.duhamel_flux(ufl.grad(theta), C, mat.k0, pullback=sw.duhamel_pullback)
+    zero = 0 * theta
+    q_per = (cm.pennes_supply(th, mat.rho_b, mat.c_b, mat.omega_b, mat.theta_art)
+             if sw.perfusion else zero)
+    q_met = cm.metabolic_supply(mat.q_met) if sw.metabolism else zero
+    H_e = cm.thermoelastic_heating(P, th, ufl.grad(u_rate)) if sw.thermoelastic_heating \
+        else zero
+    r = mat.c_F * theta_rate + ufl.div(Q) - cm.reference_supply(J, q_per + q_met) + H_e
+    a = cm.area_ratio(J, C, N, sw.area_ratio)
+    cooling = cm.newton_cooling_flux(th, h, theta_ext, a)
+    terms = dict(storage=mat.c_F * theta_rate, conduction=ufl.div(Q),
+                 perfusion=cm.reference_supply(J, q_per),
+                 metabolism=cm.reference_supply(J, q_met), thermoelastic=H_e)
+    return dict(body_force=-ufl.div(P), supply=r, traction=P * N,
+                flux=ufl.dot(Q, N) - cooling, terms=terms, cooling=cooling,
+                normal_flux=ufl.dot(Q, N))
+
+
+# ------------------------------------------------------------------ MPI helpers
+def global_sum(form, comm) -> float:
+    """Assembled scalar form, summed over ranks."""
+    return comm.allreduce(fem.assemble_scalar(fem.form(form)), op=MPI.SUM)
+
+
+def block_indices(W, names=("u", "T")) -> dict:
+    """{field: owned local dof indices in the mixed space W}, for blockwise norms."""
+    n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
+    out = {}
+    for i, name in enumerate(names):
+        _, dofs = W.sub(i).collapse()
+        dofs = np.asarray(dofs, dtype=np.int32)
+        out[name] = dofs[dofs < n_owned]
+    return out
+
+
+def dirichlet_reaction(residual_form, bcs, comm) -> float:
+    """Sum over the Dirichlet dofs of the residual assembled without boundary conditions.
+
+    For the heat equation this is the heat per unit time that enters through the
+    Dirichlet boundary in the discrete balance (sum of rows = test function 1).
+    """
+    b = fem_petsc.assemble_vector(fem.form(residual_form))
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    owned = [bc.dof_indices()[0][:bc.dof_indices()[1]] for bc in bcs]
+    dofs = np.unique(np.concatenate(owned)) if owned else np.zeros(0, dtype=np.int32)
+    local = float(np.sum(b.array_r[dofs])) if dofs.size else 0.0
+    b.destroy()
+    return comm.allreduce(local, op=MPI.SUM)
+
+
+# -------------------------------------------------------------- the MMS problem
+class ManufacturedProblem:
+    """The coupled problem on the unit cube with manufactured data (see module docs).
+
+    ``mode="spatial"``: one backward-Euler step t0 -> t0 + dt, previous state the exact
+    solution, sources from the backward-Euler difference (no time error).
+    ``mode="temporal"``: steps from the interpolated initial state, sources from the
+    exact time derivative at the new time level.
+    """
+
+    def __init__(self, mesh, exact=smooth_solution, mode="spatial", dt=1.0, t0=0.0,
+                 quadrature_degree=2, params: MMSParameters = MMS_PARAMETERS,
+                 sw: Switches = ALL_TERMS, solver: SolverSpec = MMS_SOLVER):
+        self.mesh, self.exact, self.mode, self.params = mesh, exact, mode, params
+        comm = mesh.comm
+        const = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
+        self.t_old, self.t_new, self.dt = const(t0), const(t0 + dt), const(dt)
+        cell = compat.cell_name(mesh)
+        el_u, el_T = compat.lagrange_element(cell, 1, shape=(3,)), compat.lagrange_element(cell, 1)
+        self.W = W = compat.function_space(mesh, compat.mixed_element([el_u, el_T]))
+        self.w, self.w_n = fem.Function(W), fem.Function(W)
+        self.V_u, self.map_u = W.sub(0).collapse()
+        self.V_T, self.map_T = W.sub(1).collapse()
+
+        X = ufl.SpatialCoordinate(mesh)
+        self.X = X
+        mat = mms_material(mesh, params)
+        self.material = mat
+        T0 = params.T0
+        tv = ufl.variable(self.t_new)
+        self.u_exact, self.theta_exact = exact(X, tv, T0)
+        if mode == "spatial":
+            u_prev, th_prev = exact(X, self.t_old, T0)
+            u_rate = (self.u_exact - u_prev) / self.dt
+            th_rate = (self.theta_exact - th_prev) / self.dt
+        elif mode == "temporal":
+            u_prev, th_prev = ufl.split(self.w_n)
+            u_rate, th_rate = ufl.diff(self.u_exact, tv), ufl.diff(self.theta_exact, tv)
+        else:
+            raise ValueError(f"mode {mode!r} is not 'spatial' or 'temporal'")
+
+        fdim = mesh.topology.dim - 1
+        mesh.topology.create_connectivity(fdim, mesh.topology.dim)
+        top = dmesh.locate_entities_boundary(mesh, fdim, lambda x: np.isclose(x[2], 1.0))
+        ext = dmesh.exterior_facet_indices(mesh.topology)
+        tags = dmesh.meshtags(mesh, fdim, np.sort(top).astype(np.int32),
+                              np.full(len(top), TOP, dtype=np.int32))
+        q = quadrature_degree
+        dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": q})
+        ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags,
+                         metadata={"quadrature_degree": q})
+        h, T_ext = const(params.h), const(params.T_ext)
+        N = ufl.FacetNormal(mesh)
+        data = manufactured_data(self.u_exact, self.theta_exact, u_rate, th_rate, mat, sw,
+                                 N, h, T_ext)
+        self.data = data
+        u, theta = ufl.split(self.w)
+        v, s = ufl.TestFunctions(W)
+        form, self.diagnostics = coupled_residual(
+            u=u, theta=theta, u_n=u_prev, theta_n=th_prev, v=v, s=s, mat=mat, dt=self.dt,
+            dx=dx, ds_cool=ds(TOP), h=h, theta_ext=T_ext, sw=sw,
+            body_force=data["body_force"], extra_supply=data["supply"],
+            flux_data=data["flux"], ds_flux=ds(TOP))
+        self.residual = form - ufl.inner(data["traction"], v) * ds(TOP)
+        self._ds_top = ufl.Measure("ds", domain=mesh, subdomain_data=tags,
+                                   metadata={"quadrature_degree": 6})(TOP)
+        self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(W))
+
+        dir_facets = np.setdiff1d(ext, top)
+        self.g_u, self.g_T = fem.Function(self.V_u), fem.Function(self.V_T)
+        self._ip_u = fem.Expression(self.u_exact, compat.interpolation_points(self.V_u))
+        self._ip_T = fem.Expression(self.theta_exact, compat.interpolation_points(self.V_T))
+        dofs_u = fem.locate_dofs_topological((W.sub(0), self.V_u), fdim, dir_facets)
+        dofs_T = fem.locate_dofs_topological((W.sub(1), self.V_T), fdim, dir_facets)
+        self.bcs = [fem.dirichletbc(self.g_u, dofs_u, W.sub(0)),
+                    fem.dirichletbc(self.g_T, dofs_T, W.sub(1))]
+        self.newton = NewtonSolver(self.residual, self.jacobian, self.w, self.bcs,
+                                   block_indices(W), solver, comm)
+        # initial state and guess: the exact solution at t0
+        self._set_exact(self.w_n, t0)
+        self.w.x.array[:] = self.w_n.x.array
+        self.histories = []
+
+    def _interpolate_exact(self, t):
+        """g_u, g_T <- exact solution at time t (new time level constant set to t)."""
+        self.t_new.value = t
+        self.g_u.interpolate(self._ip_u)
+        self.g_T.interpolate(self._ip_T)
+        self.g_u.x.scatter_forward()
+        self.g_T.x.scatter_forward()
+
+    def _set_exact(self, f, t):
+        keep = float(self.t_new.value)
+        self._interpolate_exact(t)
+        f.x.array[self.map_u] = self.g_u.x.array
+        f.x.array[self.map_T] = self.g_T.x.array
+        f.x.scatter_forward()
+        self._interpolate_exact(keep)
+
+    def step(self, t_new: float):
+        """One backward-Euler step to ``t_new`` from the state in ``w_n``."""
+        dt = t_new - float(self.t_old.value)
+        self.dt.value = dt
+        self._interpolate_exact(t_new)
+        self.w.x.array[:] = self.w_n.x.array
+        self.w.x.scatter_forward()
+        res = self.newton.solve()
+        if not res.converged:
+            raise RuntimeError(f"MMS Newton did not converge at t = {t_new}: {res.reason}")
+        self.histories.append(res.history)
+        self.w_n.x.array[:] = self.w.x.array
+        self.t_old.value = t_new
+        return res
+
+    def errors(self, degree: int = 6) -> dict:
+        """L2 norms and H1 seminorms of the errors in u and ϑ at the current time."""
+        dxe = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": degree})
+        u, theta = ufl.split(self.w)
+        eu, eT = u - self.u_exact, theta - self.theta_exact
+        comm = self.mesh.comm
+        out = {}
+        for name, e in (("u", eu), ("T", eT)):
+            out[f"{name}_L2"] = math.sqrt(global_sum(ufl.inner(e, e) * dxe, comm))
+            out[f"{name}_H1"] = math.sqrt(global_sum(ufl.inner(ufl.grad(e), ufl.grad(e)) * dxe,
+                                                     comm))
+        return out
+
+    def exact_scales(self, degree: int = 6) -> dict:
+        """Size of the exact solution: max-like RMS of ‖Grad u‖, range of ϑ (diagnostic)."""
+        dxe = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": degree})
+        G = ufl.grad(self.u_exact)
+        comm = self.mesh.comm
+        rms = math.sqrt(global_sum(ufl.inner(G, G) * dxe, comm))
+        vol = global_sum(fem.Constant(self.mesh, PETSc.ScalarType(1.0)) * dxe, comm)
+        T = self.g_T.x.array
+        n = self.V_T.dofmap.index_map.size_local
+        tmin = comm.allreduce(float(T[:n].min()) if n else math.inf, op=MPI.MIN)
+        tmax = comm.allreduce(float(T[:n].max()) if n else -math.inf, op=MPI.MAX)
+        return dict(grad_u_rms=rms / math.sqrt(vol), theta_range=tmax - tmin)
+
+    def term_sizes(self, degree: int = 6) -> dict:
+        """RMS over the cube (or the top face) of each term of the exact balance."""
+        comm = self.mesh.comm
+        dxe = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": degree})
+        rms = lambda e, m: math.sqrt(global_sum(ufl.inner(e, e) * m, comm))  # noqa: E731
+        out = {f"heat.{k}": rms(v, dxe) for k, v in self.data["terms"].items()}
+        out["momentum.body_force"] = rms(self.data["body_force"], dxe)
+        out["top.cooling"] = rms(self.data["cooling"], self._ds_top)
+        out["top.normal_flux"] = rms(self.data["normal_flux"], self._ds_top)
+        out["top.traction"] = rms(self.data["traction"], self._ds_top)
+        return out
+
+    def destroy(self):
+        self.newton.destroy()
+
+
+# ------------------------------------------------------------------------ rates
+def observed_rates(h, e) -> np.ndarray:
+    """Observed orders log(e_i-1 / e_i) / log(h_i-1 / h_i) between successive levels."""
+    h, e = np.asarray(h, dtype=float), np.asarray(e, dtype=float)
+    return np.log(e[:-1] / e[1:]) / np.log(h[:-1] / h[1:])
+
+
+def unit_cube(n: int, cell_type: str, comm=MPI.COMM_WORLD):
+    ct = getattr(dmesh.CellType, cell_type)
+    return dmesh.create_unit_cube(comm, n, n, n, cell_type=ct)
+
+
+def spatial_level(n: int, cell_type: str, quadrature_degree: int = 2, comm=MPI.COMM_WORLD,
+                  dt: float = 1.0, exact=smooth_solution, params: MMSParameters = MMS_PARAMETERS,
+                  solver: SolverSpec = MMS_SOLVER) -> dict:
+    """One MMS step on the unit cube of n³ (hex) or 6n³ (tet) cells: errors and sizes."""
+    prob = ManufacturedProblem(unit_cube(n, cell_type, comm), exact, mode="spatial", dt=dt,
+                               quadrature_degree=quadrature_degree, params=params,
+                               solver=solver)
+    try:
+        res = prob.step(dt)
+        row = dict(n=n, h=1.0 / n, dofs=prob.W.dofmap.index_map.size_global
+                   * prob.W.dofmap.index_map_bs, newton=res.iterations,
+                   history=res.history, **prob.errors())
+        row.update(prob.exact_scales())
+    finally:
+        prob.destroy()
+    return row
+
+
+def spatial_study(cell_type: str, sizes=(2, 4, 8, 16), **kw) -> list[dict]:
+    """:func:`spatial_level` on each mesh size (keywords are passed on)."""
+    return [spatial_level(n, cell_type, **kw) for n in sizes]
+
+
+def temporal_study(n: int = 8, steps=(4, 8, 16, 32), t_end: float = 1.0,
+                   cell_type: str = "hexahedron", comm=MPI.COMM_WORLD) -> list[dict]:
+    """Backward Euler on a fixed mesh with the affine-in-space solution: errors at t_end."""
+    rows = []
+    mesh = unit_cube(n, cell_type, comm)
+    for m in steps:
+        prob = ManufacturedProblem(mesh, affine_solution, mode="temporal", dt=t_end / m)
+        for k in range(1, m + 1):
+            prob.step(t_end * k / m)
+        rows.append(dict(steps=m, dt=t_end / m, **prob.errors()))
+        prob.destroy()
+    return rows
+
+
+# ------------------------------------------------------------- tangent checks
+def taylor_test(residual, jacobian, w, dw, eps, blocks: dict, comm) -> dict:
+    """Taylor remainders of the assembled residual R and Jacobian J at state ``w``.
+
+    r0(ε) = ‖R(w + ε dw) − R(w)‖ (first order), r1(ε) = ‖R(w + ε dw) − R(w) − ε J dw‖
+    (second order if J is the derivative of R), both per field block.  No boundary
+    conditions are applied: the whole form is checked.  ``w`` is restored.
+    """
+    F_form, J_form = fem.form(residual), fem.form(jacobian)
+    wvec = compat.petsc_vec(w)
+    w0 = wvec.copy()
+    dvec = compat.petsc_vec(dw)
+
+    def assemble_R():
+        w.x.scatter_forward()
+        b = fem_petsc.assemble_vector(F_form)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return b
+
+    def norms(vec):
+        arr = vec.getArray(readonly=True)
+        return {k: math.sqrt(comm.allreduce(float(np.dot(arr[i], arr[i])), op=MPI.SUM))
+                for k, i in blocks.items()}
+
+    R0 = assemble_R()
+    A = fem_petsc.assemble_matrix(J_form)
+    A.assemble()
+    Jd = R0.duplicate()
+    A.mult(dvec, Jd)
+    r0 = {k: [] for k in blocks}
+    r1 = {k: [] for k in blocks}
+    for e in eps:
+        w0.copy(wvec)
+        wvec.axpy(e, dvec)
+        R = assemble_R()
+        R.axpy(-1.0, R0)
+        for k, v in norms(R).items():
+            r0[k].append(v)
+        R.axpy(-e, Jd)
+        for k, v in norms(R).items():
+            r1[k].append(v)
+        R.destroy()
+    w0.copy(wvec)
+    w.x.scatter_forward()
+    for obj in (R0, A, Jd, w0):
+        obj.destroy()
+    eps = np.asarray(eps, dtype=float)
+    out = dict(eps=eps.tolist())
+    for k in blocks:
+        out[k] = dict(r0=r0[k], r1=r1[k], order0=observed_rates(eps, r0[k]).tolist(),
+                      order1=observed_rates(eps, r1[k]).tolist())
+    return out
+
+
+def newton_orders(norms) -> np.ndarray:
+    """Convergence orders q_k = log(r_k+1 / r_k) / log(r_k / r_k-1) of a residual history."""
+    r = np.asarray(norms, dtype=float)
+    return np.log(r[2:] / r[1:-1]) / np.log(r[1:-1] / r[:-2])
+
+
+# ------------------------------------------ tangent and Newton on a scene's problem
+def deformed_heated_state(problem, f, scale: float = 1.0):
+    """Put a smooth deformed, heated state into ``f`` (a function on ``problem.W``).
+
+    ‖Grad u‖ up to about 0.2 · scale and ϑ − ϑ_core up to 20 K · scale over the block.
+    """
+    cfg = problem.cfg
+    X = ufl.SpatialCoordinate(problem.mesh)
+    H, L = cfg.thickness, cfg.mesh.length
+    u = scale * ufl.as_vector((0.15 * X[0] * ufl.cos(X[2] / H),
+                               0.10 * X[1] * ufl.sin(X[0] / L),
+                               -0.2 * X[2] * (1 + 0.3 * ufl.sin(X[1] / L))))
+    theta = cfg.T_core + scale * 20.0 * (X[2] / H) ** 2 * (1 + 0.2 * X[0] / L)
+    for i, expr in ((0, u), (1, theta)):
+        Vs, dofs = problem.W.sub(i).collapse()
+        g = fem.Function(Vs)
+        g.interpolate(fem.Expression(expr, compat.interpolation_points(Vs)))
+        f.x.array[np.asarray(dofs)] = g.x.array
+    f.x.scatter_forward()
+
+
+def tangent_check(cfg, comm=MPI.COMM_WORLD, eps=tuple(2.0 ** -k for k in range(7)),
+                  seed: int = 3) -> dict:
+    """Taylor test of a scene's assembled Jacobian, then one Newton solve from that state.
+
+    State: :func:`deformed_heated_state` (w) with w_n at 0.8 of it, Δt = 0.5 s, so the
+    storage and thermoelastic heating terms are active.  Directions: random dof values
+    (1e-3 mm, 0.1 K) in u only, in ϑ only, and in both.
+    Newton: the step from w_n to the scene's boundary data at t = 0.5 s.
+    """
+    from .scene import build_problem  # the scene path: config -> geometry -> problem
+
+    problem = build_problem(cfg, comm)
+    deformed_heated_state(problem, problem.w, 1.0)
+    deformed_heated_state(problem, problem.w_n, 0.8)
+    problem.set_time(0.5, 0.5)
+    blocks = problem.field_blocks()
+    _, dofs_u = problem.W.sub(0).collapse()
+    _, dofs_T = problem.W.sub(1).collapse()
+    rng = np.random.default_rng(seed + comm.rank)
+    out = dict(taylor={}, dofs=problem.num_dofs())
+    for name, parts in (("u", (1e-3, 0.0)), ("T", (0.0, 0.1)), ("u+T", (1e-3, 0.1))):
+        dw = fem.Function(problem.W)
+        dw.x.array[np.asarray(dofs_u)] = parts[0] * rng.uniform(-1, 1, len(dofs_u))
+        dw.x.array[np.asarray(dofs_T)] = parts[1] * rng.uniform(-1, 1, len(dofs_T))
+        # make ghost values agree with their owners
+        compat.petsc_vec(dw).ghostUpdate(addv=PETSc.InsertMode.INSERT,
+                                         mode=PETSc.ScatterMode.FORWARD)
+        out["taylor"][name] = taylor_test(problem.residual, problem.jacobian, problem.w, dw,
+                                          eps, blocks, comm)
+    problem.w.x.array[:] = problem.w_n.x.array
+    problem.w.x.scatter_forward()
+    tight = SolverSpec(rtol=1e-14, atol_u=1e-20, atol_T=1e-20, max_it=30)
+    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs, blocks,
+                          tight, comm)
+    res = newton.solve()
+    newton.destroy()
+    out["newton"] = dict(history=res.history, iterations=res.iterations, reason=res.reason)
+    return out
+
+
+def quadratic_tail(history, floor: float = 1e-14, pairs: int = 3):
+    """Scaled residuals of a Newton history and its observed order of convergence.
+
+    r_k = max over fields of ‖R_f^k‖ / ‖R_f^0‖.  The order is the least-squares slope of
+    log r_k+1 against log r_k over the last ``pairs`` steps whose r_k+1 is above
+    ``floor`` (round-off): 2 for Newton's quadratic convergence, 1 for a linear one.
+    Returns (r, order); order is nan if fewer than ``pairs`` steps are available.
+    """
+    r = np.array([max(h[k] / history[0][k] for k in h) for h in history])
+    above = np.nonzero(r[1:] > floor)[0] + 1  # indices k+1 of usable pairs (r_k, r_k+1)
+    if above.size < pairs:
+        return r, float("nan")
+    nxt = above[-pairs:]
+    x, y = np.log(r[nxt - 1]), np.log(r[nxt])
+    return r, float(np.polyfit(x, y, 1)[0])
+
+
+# --------------------------------------------------------------- energy balance
+def energy_balance(cfg, comm=MPI.COMM_WORLD) -> dict:
+    """Heat balance of a rigid-conductor scene over its run, step by step.
+
+    Stored heat E = ∫ c_F (ϑ − ϑ0) dV; per step the boundary heat is the Newton cooling
+    −Δt ∫ h (ϑ − ϑ_ext) dA plus the heat through the Dirichlet faces, Δt times the sum
+    of the residual (assembled without boundary conditions) over the Dirichlet dofs; the
+    source heat is Δt ∫ (q_per + q_met) dV.  Backward Euler makes E_end − E_0 equal to
+    their sum up to the Newton tolerance.
+    """
+    from .scene import build_problem
+
+    if cfg.physics.mechanics:
+        raise ValueError("energy_balance needs a rigid conductor (physics.mechanics: false)")
+    problem = build_problem(cfg, comm)
+    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
+                          problem.field_blocks(), cfg.solver, comm)
+    mat, ph, th = problem.material, cfg.physics, problem.w
+    stored = fem.form(mat.c_F * (th - mat.theta0) * problem.dx)
+    q = 0 * th
+    if ph.perfusion:
+        q += cm.pennes_supply(th, mat.rho_b, mat.c_b, mat.omega_b, mat.theta_art)
+    if ph.metabolism:
+        q += cm.metabolic_supply(mat.q_met)
+    source = fem.form(q * problem.dx) if ph.perfusion or ph.metabolism else None
+    ds_cool = problem._cooling_measure()
+    cooling = fem.form(cm.newton_cooling_flux(th, problem.h, problem.T_ext) * ds_cool) \
+        if ds_cool is not None else None
+    value = lambda f: comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) if f else 0.0  # noqa
+
+    dt = cfg.time.dt_max
+    n_steps = int(round(cfg.time.t_end / dt))
+    if abs(n_steps * dt - cfg.time.t_end) > 1e-9 * cfg.time.t_end:
+        raise ValueError("energy_balance needs t_end to be a multiple of dt_max")
+    E0 = value(stored)
+    totals = dict(source=0.0, cooling=0.0, dirichlet=0.0)
+    steps = []
+    dt_prev = None
+    for k in range(1, n_steps + 1):
+        t = k * dt
+        problem.set_time(t, dt)
+        problem.predict(dt, dt_prev)
+        res = newton.solve()
+        if not res.converged:
+            raise RuntimeError(f"energy balance run: Newton failed at t = {t}: {res.reason}")
+        step = dict(t=t, source=dt * value(source), cooling=-dt * value(cooling),
+                    dirichlet=dt * dirichlet_reaction(problem.residual, problem.bcs, comm))
+        E = value(stored)
+        step["stored_change"] = E - (steps[-1]["E"] if steps else E0)
+        step["E"] = E
+        steps.append(step)
+        for key in totals:
+            totals[key] += step[key]
+        problem.commit()
+        dt_prev = dt
+    newton.destroy()
+    change = steps[-1]["E"] - E0
+    supplied = sum(totals.values())
+    scale = max(abs(change), *(abs(v) for v in totals.values()))
+    return dict(E0=E0, E_end=steps[-1]["E"], stored_change=change, supplied=supplied,
+                relative_error=abs(change - supplied) / scale, steps=steps, **totals)
