@@ -39,6 +39,19 @@ THEORY = {"u_L2": 2.0, "u_H1": 1.0, "T_L2": 2.0, "T_H1": 1.0}
 CHECKS: list[tuple[str, str, bool]] = []  # (rung, criterion, passed)
 
 
+def revision() -> str:
+    """HEAD's short hash, and the code files that differ from it, if any."""
+    rev = git_revision()
+    try:
+        out = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--",
+                              "skin_fenicsx", "configs", "scripts"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=10).stdout.split("\n")
+    except (OSError, subprocess.SubprocessError):
+        return rev
+    dirty = [line[3:] for line in out if line.strip()]
+    return rev + (f" with uncommitted changes in {', '.join(dirty)}" if dirty else "")
+
+
 def check(rung, criterion, ok):
     CHECKS.append((rung, criterion, bool(ok)))
     return ok
@@ -455,7 +468,7 @@ def main(argv=None) -> int:
     total = time.perf_counter() - wall0
     passed = all(ok for _, _, ok in CHECKS)
     text = TEMPLATE.format(
-        date=datetime.datetime.now().strftime("%Y-%m-%d %H:%M"), rev=git_revision(),
+        date=datetime.datetime.now().strftime("%Y-%m-%d %H:%M"), rev=revision(),
         versions=", ".join(f"{k} {v}" for k, v in compat.versions().items()),
         total=total, timings=", ".join(f"{k} {v:.0f} s" for k, v in timings.items()),
         summary=table(["rung", "criterion", "result"],
