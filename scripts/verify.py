@@ -486,7 +486,9 @@ TEMPLATE = """# Verification of skin_fenicsx
 Made by `.venv/bin/python scripts/verify.py` (`make verify`), serially, on {date}, git
 revision {rev}; {versions}.  Wall time {total:.0f} s ({timings}).  The same criteria are
 asserted by `tests/test_verification.py` and `tests/test_analytic.py`, which run in CI
-(`make test`: serially, then on 2 ranks).  {verdict}
+(`make test`: serially, then on 2 ranks; alone: `.venv/bin/python -m pytest -s
+tests/test_verification.py tests/test_analytic.py`, and under `mpirun -n 2 ... -m "not
+serial"`).  {verdict}
 
 ![convergence plots](verification.png)
 
@@ -515,7 +517,8 @@ Nanson area ratio a = J √(N·C⁻¹N) of the discrete u.
   (u*, ϑ* − ϑ0) = (1 + t/2)(U(X), Θ(X)).  One step 0 → 1 s from the exact previous state;
   the rates in r use the backward-Euler difference, which for an affine t is exact, so the
   error is the spatial error alone.  Quadrature degree 2 (the project's default) in the
-  solve, degree 6 in the error integrals; errors at t = 1 s.
+  solve, degree 6 in the error integrals; errors at t = 1 s.  "H1" is the seminorm
+  ‖∇e‖ in L2.
 * **Time.**  `affine_solution`: u* = (1 + 0.8 sin 2t) G X, ϑ* = ϑ0 + (1 − 0.5 cos 3t) a·X + 2e^(−t),
   exact time derivatives in r, steps of Δt from the interpolated initial state on a fixed
   8³ hexahedral mesh.  P1/Q1 contain affine fields, so the spatial error is negligible and
