@@ -154,6 +154,8 @@ class SolverSpec:
     monitor: bool = False
     reuse: bool = False  # keep LU factors / AMG set-up across Newton iterations and steps
     refresh_its: int = 10  # rebuild the kept preconditioner after a solve needing more
+    lag_jacobian: bool = False  # with reuse: keep the Jacobian too (modified Newton)
+    lag_rate: float = 0.5  # ... refreshed when a residual falls by less than this factor
     ew: bool = False  # Eisenstat-Walker forcing terms (Krylov stacks only)
     ksp_max_it: int = 200
     mumps_ordering: str = "auto"  # auto, amd, scotch, pord, metis, ptscotch, parmetis
@@ -461,6 +463,9 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
         monitor=r.get("monitor", bool, d.monitor),
         reuse=r.get("reuse", bool, d.reuse),
         refresh_its=r.get("refresh_its", int, d.refresh_its, **pos),
+        lag_jacobian=r.get("lag_jacobian", bool, d.lag_jacobian),
+        lag_rate=r.get("lag_rate", float, d.lag_rate, check=lambda v: 0 < v < 1,
+                       why="must lie in (0, 1)"),
         ew=r.get("ew", bool, d.ew),
         ksp_max_it=r.get("ksp_max_it", int, d.ksp_max_it, **pos),
         mumps_ordering=r.get("mumps_ordering", str, d.mumps_ordering,
@@ -472,6 +477,12 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
     if solver.mumps_blr > 0 and not solver.reuse:
         r.fail("solver.mumps_blr", solver.mumps_blr,
                "approximate (BLR) factors need solver.reuse: true, whose GMRES corrects them")
+    if solver.lag_jacobian and not (solver.reuse and solver.linear == "mumps"):
+        r.fail("solver.lag_jacobian", solver.lag_jacobian,
+               "modified Newton needs solver.linear: mumps with solver.reuse: true")
+    if solver.lag_jacobian and (solver.ew or solver.mumps_blr > 0):
+        r.fail("solver.lag_jacobian", solver.lag_jacobian,
+               "modified Newton solves exactly with the kept factors: no ew, no mumps_blr")
     if solver.ew and solver.linear == "mumps" and not solver.reuse:
         r.fail("solver.ew", solver.ew, "Eisenstat-Walker needs a Krylov stack "
                "(solver.linear: fieldsplit, or mumps with solver.reuse: true)")

@@ -21,7 +21,7 @@ import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat
+from . import compat, linsolve
 
 __all__ = ["NewtonResult", "NewtonSolver", "ConvergenceFailure", "StepRecord", "TimeStepper",
            "min_jacobian"]
@@ -40,6 +40,8 @@ class NewtonResult:
     history: list = field(default_factory=list)  # [{field: residual norm}] per iteration
     assemble_time: float = 0.0
     solve_time: float = 0.0
+    pc_setups: int = 0  # factorisations / preconditioner set-ups during this solve
+    retried: bool = False  # a stale preconditioner failed; solved again with a fresh one
 
 
 class NewtonSolver:
@@ -47,6 +49,17 @@ class NewtonSolver:
 
     The test is per field: ‖R_f‖ <= max(atol_f, rtol ‖R_f⁰‖) for every field f, because
     the mechanical (N) and thermal (N mm/s) residuals differ by orders of magnitude.
+
+    The linear stack comes from :mod:`skin_fenicsx.linsolve` (``settings.linear``).  With
+    ``settings.reuse`` the preconditioner (LU factors or the AMG set-up) is kept across
+    Newton iterations and time steps while the Jacobian itself is assembled afresh
+    every iteration, so Newton keeps its convergence; it is rebuilt at the next Jacobian
+    after a linear solve that needed more than ``settings.refresh_its`` iterations, and
+    a Newton solve that fails on a stale preconditioner is repeated once with a fresh one.
+    With ``settings.lag_jacobian`` too (modified Newton) the Jacobian is not reassembled
+    between refreshes, and a refresh follows an iteration in which some unconverged
+    field's residual fell by less than the factor ``settings.lag_rate``.  The per-field
+    test below decides convergence in every mode.
     """
 
     def __init__(self, residual, jacobian, w, bcs, blocks: dict, settings, comm=None):
@@ -64,9 +77,17 @@ class NewtonSolver:
         self.snes.setOptionsPrefix(self.prefix)
         self._configure()
         self.snes.setFunction(self._residual, self.b)
-        self.snes.setJacobian(self._jacobian, self.A)
+        # With reuse the preconditioner is built from its own copy P of the Jacobian,
+        # updated only on a refresh: PCSetUp skips the set-up while P is unchanged.
+        self.P = None
+        if self.reuse and not self.lag:  # P gets A's pattern (one extra assembly at set-up)
+            fem_petsc.assemble_matrix(self.A, self.J_form, bcs=self.bcs)
+            self.A.assemble()
+            self.P = self.A.duplicate(copy=False)
+        self.snes.setJacobian(self._jacobian, self.A, self.P)
         self.snes.setConvergenceTest(self._converged)
         self._timers = [0.0, 0.0]
+        self._pc_setups = 0
 
     def _configure(self):
         s = self.settings
@@ -75,12 +96,11 @@ class NewtonSolver:
         opts[p + "snes_type"] = "newtonls"
         opts[p + "snes_linesearch_type"] = s.linesearch
         opts[p + "snes_max_it"] = s.max_it
-        if s.linear == "mumps":
-            opts[p + "ksp_type"] = "preonly"
-            opts[p + "pc_type"] = "lu"
-            opts[p + "pc_factor_mat_solver_type"] = "mumps"
-        else:  # pragma: no cover - guarded by config validation
-            raise ValueError(f"solver.linear = {s.linear!r} is not available")
+        self._keep = linsolve.configure(self.snes, s, p, self.w.function_space, self.blocks,
+                                        self.A)
+        self.reuse = bool(s.reuse)
+        self.lag = self.reuse and bool(s.lag_jacobian)  # modified Newton
+        self._fresh = True  # the next Jacobian evaluation rebuilds the preconditioner
         self.snes.setFromOptions()
         self.snes.getKSP().setFromOptions()
 
@@ -99,11 +119,22 @@ class NewtonSolver:
         self._timers[0] += _time.perf_counter() - t0
 
     def _jacobian(self, snes, x, A, P):
+        if self.lag and not self._fresh:
+            return  # A unchanged: PCSetUp keeps the factors (modified Newton)
         t0 = _time.perf_counter()
         A.zeroEntries()
         fem_petsc.assemble_matrix(A, self.J_form, bcs=self.bcs)
         A.assemble()
         self._timers[0] += _time.perf_counter() - t0
+        if self._fresh or not self.reuse:
+            if self.reuse and not self.lag:
+                A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+            self._pc_setups += 1
+            self._fresh = False
+
+    def refresh_preconditioner(self):
+        """Rebuild the preconditioner at the next Jacobian evaluation (reuse mode)."""
+        self._fresh = True
 
     def block_norms(self, vec) -> dict:
         arr = vec.getArray(readonly=True)
@@ -119,6 +150,16 @@ class NewtonSolver:
         if it == 0:
             self._r0 = r
         s = self.settings
+        if it > 0 and self.reuse:
+            ksp = snes.getKSP()
+            if ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > s.refresh_its:
+                self.refresh_preconditioner()
+            if self.lag:  # modified Newton: refresh when a field contracts too slowly
+                prev = self.history[-2]
+                slow = [k for k in r if r[k] > max(self.atol[k], s.rtol * self._r0[k])
+                        and r[k] > s.lag_rate * prev[k]]
+                if slow:
+                    self.refresh_preconditioner()
         if all(r[k] <= max(self.atol[k], s.rtol * self._r0[k]) for k in r):
             if it == 0:
                 return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
@@ -130,27 +171,42 @@ class NewtonSolver:
     # ------------------------------------------------------------------ solve
     def solve(self) -> NewtonResult:
         """Solve from the current state of ``w``; ``w`` holds the last iterate after."""
-        self.history = []
         self._timers = [0.0, 0.0]
-        self.wvec.copy(self.x)
+        self._pc_setups = 0
         t0 = _time.perf_counter()
+        stale = self.reuse and not self._fresh
+        reason, its, lin = self._solve_once()
+        retried = False
+        if reason <= 0 and stale:  # maybe the kept preconditioner: once more, fresh
+            self.refresh_preconditioner()
+            retried = True
+            reason, its2, lin2 = self._solve_once()
+            its, lin = its + its2, lin + lin2
+        total = _time.perf_counter() - t0
+        self.x.copy(self.wvec)
+        self.wvec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        return NewtonResult(converged=reason > 0, iterations=its, linear_iterations=lin,
+                            reason=_REASONS.get(reason, str(reason)), history=self.history,
+                            assemble_time=self._timers[0],
+                            solve_time=max(0.0, total - self._timers[0]),
+                            pc_setups=self._pc_setups, retried=retried)
+
+    def _solve_once(self):
+        self.history = []
+        self.wvec.copy(self.x)
         try:
             self.snes.solve(None, self.x)
             reason = self.snes.getConvergedReason()
         except PETSc.Error:  # a failed factorisation or NaN inside PETSc
             reason = PETSc.SNES.ConvergedReason.DIVERGED_FUNCTION_DOMAIN
-        total = _time.perf_counter() - t0
-        self.x.copy(self.wvec)
-        self.wvec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        return NewtonResult(converged=reason > 0, iterations=self.snes.getIterationNumber(),
-                            linear_iterations=self.snes.getLinearSolveIterations(),
-                            reason=_REASONS.get(reason, str(reason)), history=self.history,
-                            assemble_time=self._timers[0],
-                            solve_time=max(0.0, total - self._timers[0]))
+            self.refresh_preconditioner()
+        return (reason, self.snes.getIterationNumber(),
+                self.snes.getLinearSolveIterations())
 
     def destroy(self):
-        for obj in (self.snes, self.A, self.b, self.x):
-            obj.destroy()
+        for obj in (self.snes, self.A, self.P, self.b, self.x, *self._keep):
+            if obj is not None:
+                obj.destroy()
 
 
 def min_jacobian(u, degree: int) -> float:

@@ -1,0 +1,372 @@
+#!/usr/bin/env python
+"""Work-precision benchmark of the indenter scene: meshes x time steps x solver stacks.
+
+Writes docs/performance.md and docs/performance.png from the results stored under the
+output directory (default ``bench_out/``); each case runs once, as its own
+``mpirun -n RANKS`` job, and is reused by later invocations unless ``--force``.
+
+Stages (run in this order by default; pick some with ``--stage``):
+
+* ``reference``: the fine reference solution (0-50 s), stored in OUT/reference/;
+* ``matrix``: mesh levels x time steps x solver stacks over 0-50 s, each compared with
+  the reference (max |Δ| over the four probe curves, K; relative error of the peak
+  ‖σ‖ at t = 25 s);
+* ``paper``: the paper's resolution (92,500 dofs) over a short window (``--window``
+  seconds): the straightforward set-up (MUMPS, fresh LU every Newton iteration)
+  against the tuned default, on RANKS ranks, and the tuned one on 1 rank, all in this
+  one invocation, so the naive/tuned and 2-over-1 ratios are measured side by side;
+* ``report``: the tables and the plot.
+
+``--quick`` runs a small subset (two coarse meshes, a coarse reference) in minutes.
+
+Usage:
+    scripts/bench.py [--quick] [--stage reference matrix paper report] [--out DIR]
+                     [--ranks 2] [--window 2.0] [--force]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PY = sys.executable
+
+LAYERS = ("stratum_corneum", "viable_epidermis", "dermis", "subcutaneous_fat")
+
+#: Mesh levels: in-plane cells across the patch / outside it, growth of the outer cells
+#: away from the patch, cells through each layer (top to bottom).
+MESHES = {
+    "G1": dict(patch_cells=2, outer_cells=7, outer_progression=1.3, layers=(1, 2, 5, 6)),
+    "G2": dict(patch_cells=2, outer_cells=10, outer_progression=1.25, layers=(2, 3, 7, 8)),
+    "G3": dict(patch_cells=2, outer_cells=14, outer_progression=1.15, layers=(2, 4, 8, 10)),
+    "P": dict(patch_cells=2, outer_cells=22, outer_progression=1.0, layers=(2, 4, 10, 20)),
+}
+
+#: Solver stacks (the `solver:` section of a config).
+STACKS = {
+    "mumps": dict(linear="mumps"),  # fresh LU every Newton iteration (the naive set-up)
+    "mumps-reuse": dict(linear="mumps", reuse=True, refresh_its=10, ksp_rtol=1e-6),
+    "mumps-reuse-ew": dict(linear="mumps", reuse=True, refresh_its=10, ew=True),
+    "mumps-reuse-blr": dict(linear="mumps", reuse=True, refresh_its=10, ksp_rtol=1e-6,
+                            mumps_blr=1e-5),
+    "mumps-mn": dict(linear="mumps", reuse=True, lag_jacobian=True, lag_rate=0.5),
+    "fieldsplit": dict(linear="fieldsplit", ksp_rtol=1e-6, ksp_max_it=100),
+}
+TUNED = "mumps-reuse"
+
+FULL = dict(reference=dict(mesh="P", dt=0.5, stack=TUNED),
+            matrix=[(m, dt, s) for m in ("G1", "G2", "G3") for dt in (0.5, 1.0)
+                    for s in ("mumps", TUNED)]
+            + [("G1", 0.25, TUNED), ("G1", 0.5, "mumps-reuse-ew"), ("G1", 0.5, "mumps-mn")]
+            + [("G1", 0.5, "fieldsplit")])
+QUICK = dict(reference=dict(mesh="G2", dt=0.5, stack=TUNED),
+             matrix=[("G1", 0.5, "mumps"), ("G1", 0.5, TUNED), ("G1", 1.0, TUNED),
+                     ("G1", 0.5, "mumps-reuse-ew"), ("G1", 0.5, "mumps-mn"),
+                     ("G1", 0.5, "fieldsplit")])
+
+
+def base_config() -> dict:
+    """The full scene (configs/full.yaml when present) as a YAML tree."""
+    import yaml
+
+    path = ROOT / "configs" / "full.yaml"
+    if path.is_file():
+        return yaml.safe_load(path.read_text())
+    return dict(name="full", physics=dict(area_ratio="none"),
+                indenter=dict(half_width=1.0, depth=3.0, t_press=25.0, t_release=50.0,
+                              T_press=90.0, T_release=37.0),
+                time=dict(t_end=50.0, dt_max=0.5), output=dict(fields_at=[25.0, 50.0]))
+
+
+def case_tree(mesh: str, dt: float, stack: str, t_end: float = 50.0) -> dict:
+    d = base_config()
+    m = dict(MESHES[mesh])
+    layers = m.pop("layers")
+    d["layers"] = [dict(name=n, cells=c) for n, c in zip(LAYERS, layers)]
+    d["mesh"] = dict(d.get("mesh") or {}, cell_type="hexahedron", **m)
+    d["time"] = dict(d.get("time") or {}, t_end=t_end, dt_max=dt, dt_initial=dt)
+    d["solver"] = dict(STACKS[stack])
+    d["output"] = dict(d.get("output") or {}, fields_at=[t for t in (25.0, 50.0) if t <= t_end]
+                       or [t_end], xdmf_every=0)
+    d["name"] = f"bench_{mesh}_dt{dt:g}_{stack}"
+    return d
+
+
+# ------------------------------------------------------------------------ the worker
+def worker(spec_file: Path) -> int:
+    """One case inside mpirun: run the scene, record steps, iterations, memory."""
+    from mpi4py import MPI
+
+    import skin_fenicsx.scene as scene
+    from skin_fenicsx.config import config_from_dict
+    from skin_fenicsx.solver import NewtonSolver, TimeStepper
+
+    spec = json.loads(spec_file.read_text())
+    comm = MPI.COMM_WORLD
+    counts = dict(pc_setups=0, retries=0)
+    records = []
+
+    class CountingNewton(NewtonSolver):
+        def solve(self):
+            res = super().solve()
+            counts["pc_setups"] += res.pc_setups
+            counts["retries"] += int(res.retried)
+            return res
+
+    class RecordingStepper(TimeStepper):
+        def run(self, *args, on_step=None, **kwargs):
+            def hook(rec):
+                records.append(dict(t=rec.t, dt=rec.dt, newton=rec.newton, linear=rec.linear,
+                                    cutbacks=rec.cutbacks, wall=rec.wall,
+                                    assemble=rec.assemble, solve=rec.solve))
+                if on_step is not None:
+                    on_step(rec)
+            return super().run(*args, on_step=hook, **kwargs)
+
+    scene.NewtonSolver, scene.TimeStepper = CountingNewton, RecordingStepper
+    cfg = config_from_dict(spec["config"], source=str(spec_file))
+    out = Path(spec["outdir"])
+    t0 = time.perf_counter()
+    status = "completed"
+    try:
+        summary = scene.run_scene(cfg, out / "run", overwrite=True, comm=comm, quiet=True)
+    except scene.SceneFailed as exc:
+        status = f"failed: {exc}"
+        summary = json.loads((out / "run" / "summary.json").read_text()) \
+            if (out / "run" / "summary.json").is_file() else {}
+    wall = time.perf_counter() - t0
+    mem = comm.gather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, root=0)
+    if comm.rank == 0:
+        result = dict(spec=spec["key"], status=status, ranks=comm.size, wall_s=wall,
+                      stepping_s=sum(r["wall"] for r in records), records=records,
+                      dofs=summary.get("dofs"), cells=summary.get("cells"),
+                      snapshots=summary.get("snapshots", {}), peak_rss_mb=mem, **counts)
+        (out / "result.json").write_text(json.dumps(result, indent=1))
+    return 0
+
+
+# ------------------------------------------------------------------------ the driver
+def run_case(out: Path, name: str, tree: dict, key: dict, ranks: int, force: bool) -> dict:
+    d = out / name
+    res = d / "result.json"
+    if res.is_file() and not force:
+        return json.loads(res.read_text())
+    d.mkdir(parents=True, exist_ok=True)
+    spec = d / "case.json"
+    spec.write_text(json.dumps(dict(config=tree, outdir=str(d), key=key), indent=1))
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1", OPENBLAS_NUM_THREADS="1",
+               OMP_NUM_THREADS="1")
+    cmd = ["mpirun", "-n", str(ranks), PY, str(Path(__file__).resolve()), "--worker", str(spec)]
+    print(f"[bench] {name}: {' '.join(cmd[:3])} ... ({key})", flush=True)
+    t0 = time.perf_counter()
+    with open(d / "log.txt", "w") as log:
+        rc = subprocess.run(cmd, env=env, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT).returncode
+    if rc != 0 or not res.is_file():
+        result = dict(spec=key, status=f"crashed (exit {rc}), see {d / 'log.txt'}", ranks=ranks,
+                      wall_s=time.perf_counter() - t0, records=[], snapshots={})
+        res.write_text(json.dumps(result, indent=1))
+        return result
+    result = json.loads(res.read_text())
+    print(f"[bench]   {result['status'][:60]} in {result['wall_s']:.1f} s", flush=True)
+    return result
+
+
+def case_name(mesh, dt, stack, ranks, t_end=50.0):
+    w = "" if t_end == 50.0 else f"_to{t_end:g}"
+    return f"{mesh}_dt{dt:g}_{stack}_n{ranks}{w}"
+
+
+def probes(run_dir: Path):
+    import numpy as np
+
+    f = run_dir / "probes.csv"
+    if not f.is_file():
+        return None
+    return np.loadtxt(f, delimiter=",", skiprows=1, ndmin=2)
+
+
+def errors(case_dir: Path, ref_dir: Path, result: dict, ref: dict):
+    """(max |Δϑ| over the probe curves in K, relative error of peak ‖σ‖ at 25 s)."""
+    import numpy as np
+
+    a, b = probes(case_dir / "run"), probes(ref_dir / "run")
+    if a is None or b is None or not result.get("status", "").startswith("completed"):
+        return None, None
+    t = a[:, 0]
+    err_T = max(float(np.max(np.abs(a[:, k] - np.interp(t, b[:, 0], b[:, k]))))
+                for k in range(1, a.shape[1]))
+    key = "max_cauchy_stress_norm"
+    s, s_ref = (result.get("snapshots", {}).get("25", {}).get(key),
+                ref.get("snapshots", {}).get("25", {}).get(key))
+    err_s = abs(s - s_ref) / abs(s_ref) if s is not None and s_ref else None
+    return err_T, err_s
+
+
+def per_step(result):
+    recs = result.get("records") or []
+    n = max(1, len(recs))
+    return dict(steps=len(recs), newton=sum(r["newton"] for r in recs) / n,
+                linear=sum(r["linear"] for r in recs) / n,
+                assemble=sum(r["assemble"] for r in recs), solve=sum(r["solve"] for r in recs),
+                step_wall=sum(r["wall"] for r in recs) / n, cutbacks=sum(r["cutbacks"] for r in recs))
+
+
+def report(out: Path, plan: dict, ranks: int, window: float, doc: Path, png: Path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ref_key = plan["reference"]
+    ref_name = case_name(ref_key["mesh"], ref_key["dt"], ref_key["stack"], ranks)
+    ref_dir = out / ref_name
+    ref = json.loads((ref_dir / "result.json").read_text()) if (ref_dir / "result.json").is_file() else {}
+    rows = []
+    for mesh, dt, stack in [(ref_key["mesh"], ref_key["dt"], ref_key["stack"])] + plan["matrix"]:
+        name = case_name(mesh, dt, stack, ranks)
+        f = out / name / "result.json"
+        if not f.is_file():
+            continue
+        r = json.loads(f.read_text())
+        eT, es = errors(out / name, ref_dir, r, ref) if name != ref_name else (0.0, 0.0)
+        rows.append((name, mesh, dt, stack, r, eT, es, per_step(r)))
+
+    lines = ["# Performance: speed against error", "",
+             "Written by `scripts/bench.py` from the runs stored under "
+             f"`{out.name}/`; do not edit by hand.  Machine: 2 cores shared with other work, "
+             "so times are comparable only within one invocation of the benchmark.", "",
+             f"Reference: mesh {ref_key['mesh']}, Δt = {ref_key['dt']} s, stack "
+             f"`{ref_key['stack']}`, {ref.get('dofs', '?')} dofs, 0-50 s "
+             f"(stored in `{out.name}/{ref_name}/`).  Errors: the largest |Δϑ| between a case's "
+             "probe curves (line A-B, four layer centres, every step) and the reference "
+             "curves; and the relative error of the peak ‖σ‖ (largest cell value of the "
+             "Cauchy stress norm) at t = 25 s.", "",
+             "Mesh levels (hexahedra; in-plane cells across patch / outside, outer growth, "
+             "cells through SC/VE/dermis/fat):", ""]
+    for k, m in MESHES.items():
+        lines.append(f"- {k}: {m['patch_cells']} / {m['outer_cells']}, "
+                     f"{m['outer_progression']}, {'/'.join(map(str, m['layers']))}")
+    lines += ["", f"## Work-precision table ({ranks} ranks, 0-50 s)", "",
+              "| case | dofs | status | wall s | stepping s | assemble s | solve s | steps | "
+              "Newton/step | linear/step | factorisations | max rss/rank MB | "
+              "probe err K | peak ‖σ‖ err |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name, mesh, dt, stack, r, eT, es, ps in rows:
+        st = r["status"] if r["status"] == "completed" else r["status"][:40] + "…"
+        mem = max(r.get("peak_rss_mb") or [0])
+        lines.append(
+            f"| {name} | {r.get('dofs', '?')} | {st} | {r['wall_s']:.0f} | "
+            f"{r.get('stepping_s', 0):.0f} | {ps['assemble']:.0f} | {ps['solve']:.0f} | "
+            f"{ps['steps']} | {ps['newton']:.2f} | {ps['linear']:.1f} | {r.get('pc_setups', '?')} | "
+            f"{mem:.0f} | {'' if eT is None else f'{eT:.3f}'} | "
+            f"{'' if es is None else f'{100 * es:.2f} %'} |")
+
+    # paper resolution: naive vs tuned, 2 ranks vs 1
+    pr = {}
+    for tag, stack, n in (("naive", "mumps", ranks), ("tuned", TUNED, ranks), ("tuned1", TUNED, 1)):
+        f = out / case_name("P", 0.5, stack, n, window) / "result.json"
+        if f.is_file():
+            pr[tag] = json.loads(f.read_text())
+    if pr:
+        lines += ["", f"## Paper resolution (mesh P, Δt = 0.5 s), first {window:g} s", "",
+                  "Measured in one invocation; per-step costs over the same window; the "
+                  "whole-scene figure is that per-step cost × 100 steps (an extrapolation: "
+                  "later steps of stage I are stiffer and may need more iterations).", "",
+                  "| set-up | ranks | steps | Newton/step | linear/step | factorisations | "
+                  "s/step | assemble s | solve s | max rss/rank MB | 100 steps (extrapolated) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for tag, r in pr.items():
+            ps = per_step(r)
+            label = {"naive": "MUMPS, fresh LU each Newton iteration", "tuned": f"`{TUNED}`",
+                     "tuned1": f"`{TUNED}`"}[tag]
+            lines.append(f"| {label} | {r['ranks']} | {ps['steps']} | {ps['newton']:.2f} | "
+                         f"{ps['linear']:.1f} | {r.get('pc_setups', '?')} | {ps['step_wall']:.2f} | "
+                         f"{ps['assemble']:.1f} | {ps['solve']:.1f} | "
+                         f"{max(r.get('peak_rss_mb') or [0]):.0f} | "
+                         f"{100 * ps['step_wall'] / 60:.1f} min |")
+        if "naive" in pr and "tuned" in pr:
+            ratio = per_step(pr["naive"])["step_wall"] / per_step(pr["tuned"])["step_wall"]
+            lines.append(f"\nNaive / tuned time per step: **{ratio:.1f}×**.")
+        if "tuned" in pr and "tuned1" in pr:
+            sp = per_step(pr["tuned1"])["step_wall"] / per_step(pr["tuned"])["step_wall"]
+            lines.append(f"Speedup of {ranks} ranks over 1 (tuned): **{sp:.2f}×**.")
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    marks = {"mumps": "o", "mumps-reuse": "s", "mumps-reuse-ew": "^", "mumps-mn": "D",
+             "fieldsplit": "x"}
+    for name, mesh, dt, stack, r, eT, es, ps in rows:
+        if name == ref_name:
+            continue
+        for ax, e in zip(axes, (eT, None if es is None else 100 * es)):
+            if e is not None:
+                ax.scatter(r["wall_s"], max(e, 1e-4), marker=marks.get(stack, "o"),
+                           label=stack)
+                ax.annotate(f"{mesh} Δt={dt:g}", (r["wall_s"], max(e, 1e-4)), fontsize=7)
+    for ax, lab, tol in zip(axes, ("max probe error |Δϑ| (K)", "peak ‖σ‖ error (%)"),
+                            (0.1, 2.0)):
+        ax.axhline(tol, ls="--", c="gray")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel(f"wall time, 0-50 s, {ranks} ranks (s)")
+        ax.set_ylabel(lab)
+        h, l = ax.get_legend_handles_labels()
+        uniq = dict(zip(l, h))
+        ax.legend(uniq.values(), uniq.keys(), fontsize=8)
+    fig.suptitle("Indenter scene: work against precision (reference: "
+                 f"{ref_key['mesh']}, Δt={ref_key['dt']} s)")
+    fig.tight_layout()
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=110)
+    lines += ["", f"![work-precision]({png.name})", ""]
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    doc.write_text("\n".join(lines) + "\n")
+    print(f"[bench] wrote {doc} and {png}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--quick", action="store_true", help="small subset, coarse reference")
+    ap.add_argument("--stage", nargs="+", default=["reference", "matrix", "paper", "report"],
+                    choices=["reference", "matrix", "paper", "report"])
+    ap.add_argument("--out", type=Path, default=ROOT / "bench_out")
+    ap.add_argument("--ranks", type=int, default=2)
+    ap.add_argument("--window", type=float, default=2.0,
+                    help="seconds of the scene run at the paper resolution (stage paper)")
+    ap.add_argument("--force", action="store_true", help="rerun cases already stored")
+    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "performance.md")
+    a = ap.parse_args(argv)
+    if a.worker:
+        return worker(a.worker)
+    plan = QUICK if a.quick else FULL
+    out = a.out / ("quick" if a.quick else "full")
+    out.mkdir(parents=True, exist_ok=True)
+    if "reference" in a.stage:
+        r = plan["reference"]
+        run_case(out, case_name(r["mesh"], r["dt"], r["stack"], a.ranks),
+                 case_tree(r["mesh"], r["dt"], r["stack"]), r, a.ranks, a.force)
+    if "matrix" in a.stage:
+        for mesh, dt, stack in plan["matrix"]:
+            run_case(out, case_name(mesh, dt, stack, a.ranks), case_tree(mesh, dt, stack),
+                     dict(mesh=mesh, dt=dt, stack=stack), a.ranks, a.force)
+    if "paper" in a.stage and not a.quick:
+        for stack, n in (("mumps", a.ranks), (TUNED, a.ranks), (TUNED, 1)):
+            run_case(out, case_name("P", 0.5, stack, n, a.window),
+                     case_tree("P", 0.5, stack, t_end=a.window),
+                     dict(mesh="P", dt=0.5, stack=stack, t_end=a.window), n, a.force)
+    if "report" in a.stage:
+        doc = a.doc if not a.quick else a.doc.with_name("performance_quick.md")
+        report(out, plan, a.ranks, a.window, doc, doc.with_suffix(".png"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

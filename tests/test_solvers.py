@@ -1,0 +1,126 @@
+"""Every linear solver stack gives the same answer as MUMPS (no timings asserted).
+
+Two time steps of a coarse demo-like scene are solved with each stack; the final
+displacement and temperature must agree with those of the fresh-LU MUMPS stack to
+``REL_U`` (relative to the largest displacement) and ``ABS_T`` kelvin.  The Newton test
+(per field, relative 1e-8) is the same for all stacks, so the solutions may differ only
+at the level of that tolerance.  Runs serially and under mpirun.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from conftest import shortened
+from skin_fenicsx.config import ConfigError, config_from_dict
+from skin_fenicsx.scene import build_problem
+from skin_fenicsx.solver import NewtonSolver, TimeStepper
+
+REL_U = 1e-6  # max |u - u_mumps| / max |u_mumps|
+ABS_T = 1e-6  # K, max |ϑ - ϑ_mumps|
+
+#: name -> changes of the `solver:` section
+STACKS = {
+    "mumps-metis": dict(mumps_ordering="metis"),
+    "mumps-pord": dict(mumps_ordering="pord"),
+    "mumps-reuse": dict(reuse=True),
+    "mumps-reuse-loose": dict(reuse=True, ksp_rtol=1e-6),
+    "mumps-reuse-ew": dict(reuse=True, ew=True),
+    "mumps-reuse-blr": dict(reuse=True, mumps_blr=1e-6),
+    "mumps-modified-newton": dict(reuse=True, lag_jacobian=True),
+}
+
+
+def _solve(cfg):
+    """Two steps of ``cfg``; returns (u, ϑ) gathered on all ranks and the Newton totals."""
+    problem = build_problem(cfg, MPI.COMM_WORLD)
+    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
+                          problem.field_blocks(), cfg.solver)
+    totals = dict(newton=0, setups=0, linear=0)
+
+    real_solve = newton.solve
+
+    def solve():
+        res = real_solve()
+        totals["newton"] += res.iterations
+        totals["setups"] += res.pc_setups
+        totals["linear"] += res.linear_iterations
+        return res
+
+    newton.solve = solve
+    stepper = TimeStepper(problem, newton, cfg.time, check_J=True,
+                          quadrature_degree=cfg.solver.quadrature_degree)
+    stepper.run(0.0, cfg.time.dt_initial)
+    out = []
+    for f in (problem.displacement(), problem.temperature()):
+        n = f.function_space.dofmap.index_map.size_local * f.function_space.dofmap.index_map_bs
+        x = f.function_space.tabulate_dof_coordinates()
+        bs = f.function_space.dofmap.index_map_bs
+        # rounded: dof coordinates carry partition-dependent round-off
+        coords = np.round(np.repeat(x[: n // bs], bs, axis=0), 9)
+        comp = np.tile(np.arange(bs), n // bs)
+        local = np.column_stack([coords, comp, f.x.array[:n]])
+        allv = np.vstack(MPI.COMM_WORLD.allgather(local))
+        order = np.lexsort((allv[:, 3], allv[:, 2], allv[:, 1], allv[:, 0]))
+        out.append(allv[order, 4])
+    newton.destroy()
+    return out[0], out[1], totals
+
+
+def _with_solver(cfg, **changes):
+    return replace(cfg, solver=replace(cfg.solver, **changes))
+
+
+@pytest.fixture(scope="module")
+def coarse():
+    from skin_fenicsx.config import load_config
+    from conftest import CONFIGS
+
+    cfg = shortened(load_config(CONFIGS / "demo.yaml"), 1.0)
+    cfg = _with_solver(cfg, linear="mumps", reuse=False, lag_jacobian=False, ew=False,
+                       mumps_ordering="auto", mumps_blr=0.0)  # the reference: fresh LU
+    return cfg, _solve(cfg)
+
+
+@pytest.mark.parametrize("name", sorted(STACKS))
+def test_stack_matches_mumps(coarse, name):
+    cfg, (u_ref, T_ref, ref_totals) = coarse
+    u, T, totals = _solve(_with_solver(cfg, **STACKS[name]))
+    assert np.max(np.abs(u - u_ref)) <= REL_U * np.max(np.abs(u_ref)), name
+    assert np.max(np.abs(T - T_ref)) <= ABS_T, name
+    if STACKS[name].get("reuse"):
+        # the factorisation is kept: fewer set-ups than Newton iterations
+        assert totals["setups"] < totals["newton"], totals
+
+
+def test_fieldsplit_matches_mumps_where_amg_converges(coarse):
+    """GAMG/hypre fieldsplit against MUMPS on the demo block with one stiffness.
+
+    With the real layers (E from 1998 to 0.0102 N/mm², a 0.02 mm stiff skin on soft
+    fat) GAMG does not converge on the displacement block (see docs/performance.md),
+    so the stack is checked where AMG applies: uniform E = 10.2 N/mm².
+    """
+    cfg, _ = coarse
+    cfg = replace(cfg, layers=tuple(replace(layer, E=10.2) for layer in cfg.layers))
+    u_ref, T_ref, _ = _solve(cfg)
+    u, T, totals = _solve(_with_solver(cfg, linear="fieldsplit", reuse=False, ksp_rtol=1e-6))
+    assert totals["linear"] > totals["newton"]  # a Krylov method really ran
+    assert np.max(np.abs(u - u_ref)) <= REL_U * np.max(np.abs(u_ref))
+    assert np.max(np.abs(T - T_ref)) <= ABS_T
+
+
+@pytest.mark.serial
+@pytest.mark.parametrize("solver, key", [
+    (dict(linear="gamg"), "solver.linear"),
+    (dict(mumps_blr=1e-6), "solver.mumps_blr"),
+    (dict(ew=True), "solver.ew"),
+    (dict(mumps_ordering="nested"), "solver.mumps_ordering"),
+    (dict(refresh_its=0), "solver.refresh_its"),
+    (dict(lag_jacobian=True), "solver.lag_jacobian"),
+    (dict(reuse=True, lag_rate=1.5), "solver.lag_rate"),
+])
+def test_solver_section_errors_name_the_key(solver, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        config_from_dict({"solver": solver}, source="x.yaml")
