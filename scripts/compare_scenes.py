@@ -128,7 +128,8 @@ def main(argv=None) -> int:
     ap.add_argument("--t-end", type=float, default=None,
                     help="shorten every run (for a quick check; the report needs 50 s)")
     args = ap.parse_args(argv)
-    command = "scripts/compare_scenes.py " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
+    command = " ".join([".venv/bin/python scripts/compare_scenes.py",
+                        *(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:]))])
 
     mesh_from = load_config(args.mesh_from)
     cdir = ROOT / "configs"
@@ -145,7 +146,7 @@ def main(argv=None) -> int:
     results = {}
     for key, label, f, ph, _ in runs:
         cfg = scene_config(cdir / f, mesh_from, ph, t_end=args.t_end)
-        cfg = replace(cfg, name=key)
+        cfg = replace(cfg, name=label)  # the title of the run's figures
         print(f"== {key}: {label}", flush=True)
         s = run_scene(cfg, args.out / key, overwrite=True, quiet=True)
         print(f"   {s['dofs']} dofs, {s['steps']['steps']} steps, "

@@ -212,11 +212,17 @@ def plot_probe_comparison(runs: dict[str, Path], out: Path, reference: str | Non
     fig = Figure(figsize=(9.0, 6.0))
     axes = [fig.add_subplot(2, 2, k + 1) for k in range(len(labels))] if len(labels) <= 4 \
         else [fig.add_subplot(len(labels), 1, k + 1) for k in range(len(labels))]
+    dashes = ["--", "-.", ":", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 2))]
     for ax, lab in zip(axes, labels):
+        k = 0
         for name, (t, curves) in data.items():
             if lab not in curves:
                 continue
-            style = dict(color="k", lw=2.0, alpha=0.5) if name == reference else dict(lw=1.0)
+            if name == reference:
+                style = dict(color="k", lw=2.5, alpha=0.4, ls="-")
+            else:  # dashed, so that curves lying on top of each other stay visible
+                style = dict(lw=1.3, ls=dashes[k % len(dashes)])
+                k += 1
             ax.plot(t, curves[lab], label=name, **style)
         ax.set_title(captions[lab], fontsize=9)
         ax.set_xlabel("t [s]")
