@@ -32,3 +32,6 @@ physics:
   area_ratio: none      # as the paper computed
 time: {t_end: 50.0, dt_max: 0.5}
 output: {fields_at: [25.0, 50.0]}
+# Solver: MUMPS LU kept across Newton iterations and time steps, corrected by GMRES
+# (relative 1e-6); the fastest stack measured at this resolution (docs/performance.md).
+solver: {linear: mumps, reuse: true, ksp_rtol: 1.0e-6}

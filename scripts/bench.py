@@ -51,13 +51,13 @@ MESHES = {
 
 #: Solver stacks (the `solver:` section of a config).
 STACKS = {
-    "mumps": dict(linear="mumps"),  # fresh LU every Newton iteration (the naive set-up)
+    "mumps": dict(linear="mumps", reuse=False),  # fresh LU every Newton iteration (naive)
     "mumps-reuse": dict(linear="mumps", reuse=True, refresh_its=10, ksp_rtol=1e-6),
     "mumps-reuse-ew": dict(linear="mumps", reuse=True, refresh_its=10, ew=True),
     "mumps-reuse-blr": dict(linear="mumps", reuse=True, refresh_its=10, ksp_rtol=1e-6,
                             mumps_blr=1e-5),
     "mumps-mn": dict(linear="mumps", reuse=True, lag_jacobian=True, lag_rate=0.5),
-    "fieldsplit": dict(linear="fieldsplit", ksp_rtol=1e-6, ksp_max_it=100),
+    "fieldsplit": dict(linear="fieldsplit", reuse=False, ksp_rtol=1e-6, ksp_max_it=100),
 }
 TUNED = "mumps-reuse"
 
@@ -216,58 +216,74 @@ def per_step(result):
     return dict(steps=len(recs), newton=sum(r["newton"] for r in recs) / n,
                 linear=sum(r["linear"] for r in recs) / n,
                 assemble=sum(r["assemble"] for r in recs), solve=sum(r["solve"] for r in recs),
-                step_wall=sum(r["wall"] for r in recs) / n, cutbacks=sum(r["cutbacks"] for r in recs))
+                step_wall=sum(r["wall"] for r in recs) / n,
+                cutbacks=sum(r["cutbacks"] for r in recs))
 
 
-def report(out: Path, plan: dict, ranks: int, window: float, doc: Path, png: Path):
+def _rows(out: Path, plan: dict, ranks: int):
+    ref_key = plan["reference"]
+    ref_name = case_name(ref_key["mesh"], ref_key["dt"], ref_key["stack"], ranks)
+    ref_dir = out / ref_name
+    ref_file = ref_dir / "result.json"
+    ref = json.loads(ref_file.read_text()) if ref_file.is_file() else {}
+    rows = []
+    for mesh, dt, stack in [(ref_key["mesh"], ref_key["dt"], ref_key["stack"])] + plan["matrix"]:
+        name = case_name(mesh, dt, stack, ranks)
+        f = out / name / "result.json"
+        if not f.is_file() or not ref:
+            continue
+        r = json.loads(f.read_text())
+        eT, es = errors(out / name, ref_dir, r, ref) if name != ref_name else (0.0, 0.0)
+        rows.append((name, mesh, dt, stack, r, eT, es, per_step(r)))
+    return ref_key, ref_name, ref, rows
+
+
+def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ref_key = plan["reference"]
-    ref_name = case_name(ref_key["mesh"], ref_key["dt"], ref_key["stack"], ranks)
-    ref_dir = out / ref_name
-    ref = json.loads((ref_dir / "result.json").read_text()) if (ref_dir / "result.json").is_file() else {}
-    rows = []
-    for mesh, dt, stack in [(ref_key["mesh"], ref_key["dt"], ref_key["stack"])] + plan["matrix"]:
-        name = case_name(mesh, dt, stack, ranks)
-        f = out / name / "result.json"
-        if not f.is_file():
-            continue
-        r = json.loads(f.read_text())
-        eT, es = errors(out / name, ref_dir, r, ref) if name != ref_name else (0.0, 0.0)
-        rows.append((name, mesh, dt, stack, r, eT, es, per_step(r)))
-
     lines = ["# Performance: speed against error", "",
              "Written by `scripts/bench.py` from the runs stored under "
-             f"`{out.name}/`; do not edit by hand.  Machine: 2 cores shared with other work, "
-             "so times are comparable only within one invocation of the benchmark.", "",
-             f"Reference: mesh {ref_key['mesh']}, Δt = {ref_key['dt']} s, stack "
-             f"`{ref_key['stack']}`, {ref.get('dofs', '?')} dofs, 0-50 s "
-             f"(stored in `{out.name}/{ref_name}/`).  Errors: the largest |Δϑ| between a case's "
-             "probe curves (line A-B, four layer centres, every step) and the reference "
-             "curves; and the relative error of the peak ‖σ‖ (largest cell value of the "
-             "Cauchy stress norm) at t = 25 s.", "",
+             f"`{base.name}/`; do not edit by hand.  Machine: 2 cores shared with other work "
+             "(load average about 6 during these runs), so times are comparable only within "
+             "one invocation of the benchmark, as ratios.", "",
+             "Errors: the largest |Δϑ| between a case's probe curves (line A-B, four layer "
+             "centres, every step) and the reference curves; and the relative error of the "
+             "peak ‖σ‖ (largest cell value of the Cauchy stress norm) at t = 25 s.  Targets: "
+             "0.1 K and 2 %.", "",
              "Mesh levels (hexahedra; in-plane cells across patch / outside, outer growth, "
              "cells through SC/VE/dermis/fat):", ""]
     for k, m in MESHES.items():
         lines.append(f"- {k}: {m['patch_cells']} / {m['outer_cells']}, "
                      f"{m['outer_progression']}, {'/'.join(map(str, m['layers']))}")
-    lines += ["", f"## Work-precision table ({ranks} ranks, 0-50 s)", "",
-              "| case | dofs | status | wall s | stepping s | assemble s | solve s | steps | "
-              "Newton/step | linear/step | factorisations | max rss/rank MB | "
-              "probe err K | peak ‖σ‖ err |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    for name, mesh, dt, stack, r, eT, es, ps in rows:
-        st = r["status"] if r["status"] == "completed" else r["status"][:40] + "…"
-        mem = max(r.get("peak_rss_mb") or [0])
-        lines.append(
-            f"| {name} | {r.get('dofs', '?')} | {st} | {r['wall_s']:.0f} | "
-            f"{r.get('stepping_s', 0):.0f} | {ps['assemble']:.0f} | {ps['solve']:.0f} | "
-            f"{ps['steps']} | {ps['newton']:.2f} | {ps['linear']:.1f} | {r.get('pc_setups', '?')} | "
-            f"{mem:.0f} | {'' if eT is None else f'{eT:.3f}'} | "
-            f"{'' if es is None else f'{100 * es:.2f} %'} |")
+    all_rows = []
+    for label, plan in (("full", FULL), ("quick", QUICK)):
+        out = base / label
+        ref_key, ref_name, ref, rows = _rows(out, plan, ranks)
+        if not rows:
+            continue
+        all_rows += [(label, *row) for row in rows]
+        lines += ["", f"## Work-precision, plan `{label}` ({ranks} ranks, 0-50 s)", "",
+                  f"Reference: mesh {ref_key['mesh']}, Δt = {ref_key['dt']} s, stack "
+                  f"`{ref_key['stack']}`, {ref.get('dofs', '?')} dofs, stored in "
+                  f"`{base.name}/{label}/{ref_name}/`.", "",
+                  "| case | dofs | status | wall s | stepping s | assemble s | solve s | "
+                  "steps | Newton/step | linear/step | factorisations | max rss/rank MB | "
+                  "probe err K | peak ‖σ‖ err |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for name, mesh, dt, stack, r, eT, es, ps in rows:
+            st = r["status"] if r["status"] == "completed" else r["status"][:60] + "…"
+            mem = max(r.get("peak_rss_mb") or [0])
+            lines.append(
+                f"| {name} | {r.get('dofs', '?')} | {st} | {r['wall_s']:.0f} | "
+                f"{r.get('stepping_s', 0):.0f} | {ps['assemble']:.0f} | {ps['solve']:.0f} | "
+                f"{ps['steps']} | {ps['newton']:.2f} | {ps['linear']:.1f} | "
+                f"{r.get('pc_setups', '?')} | "
+                f"{mem:.0f} | {'' if eT is None else f'{eT:.3f}'} | "
+                f"{'' if es is None else f'{100 * es:.2f} %'} |")
+    out = base / "full"
 
     # paper resolution: naive vs tuned, 2 ranks vs 1
     pr = {}
@@ -288,7 +304,8 @@ def report(out: Path, plan: dict, ranks: int, window: float, doc: Path, png: Pat
             label = {"naive": "MUMPS, fresh LU each Newton iteration", "tuned": f"`{TUNED}`",
                      "tuned1": f"`{TUNED}`"}[tag]
             lines.append(f"| {label} | {r['ranks']} | {ps['steps']} | {ps['newton']:.2f} | "
-                         f"{ps['linear']:.1f} | {r.get('pc_setups', '?')} | {ps['step_wall']:.2f} | "
+                         f"{ps['linear']:.1f} | {r.get('pc_setups', '?')} | "
+                         f"{ps['step_wall']:.2f} | "
                          f"{ps['assemble']:.1f} | {ps['solve']:.1f} | "
                          f"{max(r.get('peak_rss_mb') or [0]):.0f} | "
                          f"{100 * ps['step_wall'] / 60:.1f} min |")
@@ -302,8 +319,8 @@ def report(out: Path, plan: dict, ranks: int, window: float, doc: Path, png: Pat
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     marks = {"mumps": "o", "mumps-reuse": "s", "mumps-reuse-ew": "^", "mumps-mn": "D",
              "fieldsplit": "x"}
-    for name, mesh, dt, stack, r, eT, es, ps in rows:
-        if name == ref_name:
+    for label, name, mesh, dt, stack, r, eT, es, ps in all_rows:
+        if eT == 0.0 and es == 0.0:  # a reference
             continue
         for ax, e in zip(axes, (eT, None if es is None else 100 * es)):
             if e is not None:
@@ -320,15 +337,66 @@ def report(out: Path, plan: dict, ranks: int, window: float, doc: Path, png: Pat
         h, l = ax.get_legend_handles_labels()
         uniq = dict(zip(l, h))
         ax.legend(uniq.values(), uniq.keys(), fontsize=8)
-    fig.suptitle("Indenter scene: work against precision (reference: "
-                 f"{ref_key['mesh']}, Δt={ref_key['dt']} s)")
+    fig.suptitle("Indenter scene: work against precision")
     fig.tight_layout()
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=110)
-    lines += ["", f"![work-precision]({png.name})", ""]
+    lines += ["", f"![work-precision]({png.name})", "", NOTES.strip(), "",
+              "## Reproduce", "",
+              "    scripts/bench.py --quick                  # coarse subset, minutes",
+              "    scripts/bench.py --stage paper --window 1 # paper resolution, first 1 s",
+              "    scripts/bench.py                          # everything (hours on 2 cores)",
+              "    scripts/bench.py --stage report           # tables and plot from stored runs",
+              ""]
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text("\n".join(lines) + "\n")
     print(f"[bench] wrote {doc} and {png}")
+
+
+NOTES = """
+## Stacks and what they do here
+
+* `mumps`: `preonly` + MUMPS LU, a fresh factorisation every Newton iteration (the
+  straightforward set-up; `solver.mumps_ordering` picks the MUMPS ordering).
+* `mumps-reuse` (`solver: {reuse: true, ksp_rtol: 1.0e-6}`): the Jacobian is assembled
+  every Newton iteration, but the MUMPS factors are kept across Newton iterations and
+  time steps; right-preconditioned GMRES (true residual, relative 1e-6) corrects the
+  stale factors, which are rebuilt after a solve needing more than `refresh_its` (10)
+  iterations, and a Newton solve that fails on stale factors is repeated once with fresh
+  ones.  Newton keeps its quadratic convergence.
+* `mumps-reuse-ew`: the same with Eisenstat-Walker forcing terms.
+* `mumps-mn` (`lag_jacobian: true`): modified Newton, neither Jacobian nor factors
+  updated until a field's residual falls by less than `lag_rate` per iteration.
+* `fieldsplit`: GMRES on a multiplicative fieldsplit (u | ϑ), GAMG with the six
+  rigid-body modes on u, BoomerAMG on ϑ, symmetric diagonal scaling of the system.
+
+Every stack is held to the same per-field Newton test (relative 1e-8 per field), so all
+give the same discrete solution; `tests/test_solvers.py` checks this against fresh-LU
+MUMPS (|Δu| <= 1e-6 max|u|, |Δϑ| <= 1e-6 K), serially and on 2 ranks.
+
+Observed while tuning on the 6000-dof demo mesh (G1), single process:
+
+* GMRES on the stale factors: 18/18/22 Krylov iterations for 3/2/2 Newton iterations in
+  the first three steps at `ksp_rtol` 1e-10, 12/11/13 at 1e-6 (same Newton counts), 8/12/21
+  at 1e-4 (3/3/4 Newton).  1e-6 is the default: fewer triangular solves, no extra
+  Jacobian assemblies.
+* Eisenstat-Walker made it worse (3/11/7 Newton iterations): its forcing term is relative
+  to the combined residual, dominated by the mechanical rows, so the thermal residual
+  lags and costs extra Newton iterations, each with a Jacobian assembly.
+* Modified Newton: the kept Jacobian of the previous step cuts the residual by 1e4 in
+  the first iteration, then stalls near 1e-6 relative; the refresh rule then rebuilds the
+  factors in every step (one factorisation per step, where `mumps-reuse` needed one for
+  the first three steps together).
+* Fieldsplit: on the real layers (E from 1998 to 0.0102 N/mm², a 0.02 mm stiff skin on
+  soft fat, flat cells) GAMG on the displacement block did not converge (300 GMRES
+  iterations, relative 1e-8 not reached) with any of the variants tried (thresholds
+  0-0.1, Chebyshev/Jacobi or SOR smoothing, unsmoothed aggregation, diagonal scaling);
+  BoomerAMG with nodal coarsening needed 158 iterations (20 s for 4500 unknowns),
+  GMRES/ILU(0) broke down.  With one stiffness (E = 10.2 N/mm² in all layers) the same
+  fieldsplit converges (about 65 iterations per Newton step at relative 1e-6) and matches MUMPS (tested).  AMG for a
+  thin stiff layer on a soft substrate needs more than rigid-body modes; the direct
+  stack with reuse is the default.
+"""
 
 
 def main(argv=None) -> int:
@@ -363,8 +431,7 @@ def main(argv=None) -> int:
                      case_tree("P", 0.5, stack, t_end=a.window),
                      dict(mesh="P", dt=0.5, stack=stack, t_end=a.window), n, a.force)
     if "report" in a.stage:
-        doc = a.doc if not a.quick else a.doc.with_name("performance_quick.md")
-        report(out, plan, a.ranks, a.window, doc, doc.with_suffix(".png"))
+        report(a.out, a.ranks, a.window, a.doc, a.doc.with_suffix(".png"))
     return 0
 
 

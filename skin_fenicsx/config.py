@@ -150,9 +150,11 @@ class SolverSpec:
     atol_T: float = 1e-11  # N mm/s
     max_it: int = 15
     linesearch: str = "basic"  # petsc SNES line search: basic, bt, l2
-    ksp_rtol: float = 1e-10
+    ksp_rtol: float = 1e-6  # Krylov stacks: relative, true residual
     monitor: bool = False
-    reuse: bool = False  # keep LU factors / AMG set-up across Newton iterations and steps
+    # keep LU factors / AMG set-up across Newton iterations and steps (the default: the
+    # fastest stack measured at the paper's resolution, see docs/performance.md)
+    reuse: bool = True
     refresh_its: int = 10  # rebuild the kept preconditioner after a solve needing more
     lag_jacobian: bool = False  # with reuse: keep the Jacobian too (modified Newton)
     lag_rate: float = 0.5  # ... refreshed when a residual falls by less than this factor

@@ -23,8 +23,8 @@ ABS_T = 1e-6  # K, max |ϑ - ϑ_mumps|
 
 #: name -> changes of the `solver:` section
 STACKS = {
-    "mumps-metis": dict(mumps_ordering="metis"),
-    "mumps-pord": dict(mumps_ordering="pord"),
+    "mumps-metis": dict(reuse=False, mumps_ordering="metis"),
+    "mumps-pord": dict(reuse=False, mumps_ordering="pord"),
     "mumps-reuse": dict(reuse=True),
     "mumps-reuse-loose": dict(reuse=True, ksp_rtol=1e-6),
     "mumps-reuse-ew": dict(reuse=True, ew=True),
@@ -114,11 +114,12 @@ def test_fieldsplit_matches_mumps_where_amg_converges(coarse):
 @pytest.mark.serial
 @pytest.mark.parametrize("solver, key", [
     (dict(linear="gamg"), "solver.linear"),
-    (dict(mumps_blr=1e-6), "solver.mumps_blr"),
-    (dict(ew=True), "solver.ew"),
+    (dict(reuse=False, mumps_blr=1e-6), "solver.mumps_blr"),
+    (dict(reuse=False, ew=True), "solver.ew"),
     (dict(mumps_ordering="nested"), "solver.mumps_ordering"),
     (dict(refresh_its=0), "solver.refresh_its"),
-    (dict(lag_jacobian=True), "solver.lag_jacobian"),
+    (dict(reuse=False, lag_jacobian=True), "solver.lag_jacobian"),
+    (dict(lag_jacobian=True, ew=True), "solver.lag_jacobian"),
     (dict(reuse=True, lag_rate=1.5), "solver.lag_rate"),
 ])
 def test_solver_section_errors_name_the_key(solver, key):
