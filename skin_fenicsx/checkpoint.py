@@ -1,7 +1,9 @@
 """Checkpoints of the solver state that survive a change of the number of ranks.
 
 Each P1 degree of freedom is keyed by the gmsh input index of its mesh node and its
-component (u_x, u_y, u_z, ϑ), so a state saved on N ranks restores on M ranks.  Rank 0
+component (u_x, u_y, u_z, ϑ, and J̄ of the F-bar option on tetrahedra), each DG0 degree
+of freedom (J̄ of the F-bar option on hexahedra) by the input index of its cell, after
+all node keys; so a state saved on N ranks restores on M ranks.  Rank 0
 writes one ``.npz`` atomically (temporary name, then rename) beside a JSON record of
 the time stepper and of the outputs so far.
 """
@@ -26,7 +28,7 @@ class CheckpointError(RuntimeError):
 
 
 class StateKeys:
-    """Partition-independent keys of the owned dofs of a (mixed) P1 space."""
+    """Partition-independent keys of the owned dofs of a (mixed) P1 (and DG0) space."""
 
     def __init__(self, W):
         mesh = W.mesh
@@ -36,19 +38,34 @@ class StateKeys:
         node_ids = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
         n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
         subspaces = self._components(W)
-        ncomp = len(subspaces)
+        # one dof per cell: a DG0 component (keyed by cell); else P1 (keyed by node)
+        per_cell = [compat.adjacency_array(sp.dofmap.list).shape[1] == 1
+                    for sp, _, _ in subspaces]
+        ncomp = len(subspaces) - sum(per_cell)
+        ncell_comp = sum(per_cell)
+        n_nodes = mesh.comm.allreduce(int(node_ids.max()) + 1 if node_ids.size else 0,
+                                      op=MPI.MAX)
         keys = np.full(n_owned + W.dofmap.index_map.num_ghosts * W.dofmap.index_map_bs, -1,
                        dtype=np.int64)
-        for comp, (space, bs, j) in enumerate(subspaces):
+        comp = cell_comp = 0
+        for (space, bs, j), cellwise in zip(subspaces, per_cell):
             cell_dofs = compat.adjacency_array(space.dofmap.list)[:n_cells]
             if bs > 1:  # a blocked (vector) space: dof = block * bs + j
                 cell_dofs = cell_dofs * bs + j
-            keys[cell_dofs.ravel()] = node_ids[geo_dofs.ravel()] * ncomp + comp
+            if cellwise:
+                cell_ids = np.asarray(mesh.topology.original_cell_index, dtype=np.int64)
+                keys[cell_dofs[:, 0]] = (n_nodes * ncomp + cell_ids[:n_cells] * ncell_comp
+                                         + cell_comp)
+                cell_comp += 1
+            else:
+                keys[cell_dofs.ravel()] = node_ids[geo_dofs.ravel()] * ncomp + comp
+                comp += 1
         self.owned = np.arange(n_owned)
         self.keys = keys
         self.ncomp = ncomp
         if np.any(keys[:n_owned] < 0):
-            raise CheckpointError("not every dof of the state space is a P1 vertex dof")
+            raise CheckpointError("not every dof of the state space is a P1 vertex dof "
+                                  "or a DG0 cell dof")
 
     @staticmethod
     def _components(W):

@@ -126,6 +126,11 @@ class Physics:
     perfusion: bool = True
     metabolism: bool = True
     area_ratio: str = "nanson"  # or "none"
+    # "standard": P1/Q1 displacement, Ψ(F); "fbar": Ψ(F̄), F̄ = (J̄/J)^(1/3) F with J̄ an
+    # average of J (an extra field: cell mean on hexahedra, nodal average on tetrahedra),
+    # against volumetric locking as ν -> 0.5 (see skin_fenicsx/weakform.py)
+    volumetric: str = "standard"
+    lumped_capacity: bool = False  # capacity term c_F ϑ̇ by the vertex rule (diagonal)
 
 
 @dataclass(frozen=True)
@@ -422,9 +427,16 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
                       for f in fields(Physics) if f.type in ("bool", bool)},
                    area_ratio=r.get("area_ratio", str, d.area_ratio,
                                     check=lambda v: v in ("none", "nanson"),
-                                    why="must be 'none' or 'nanson'"))
+                                    why="must be 'none' or 'nanson'"),
+                   volumetric=r.get("volumetric", str, d.volumetric,
+                                    check=lambda v: v in ("standard", "fbar"),
+                                    why="must be 'standard' or 'fbar'"))
     if not (phys.mechanics or phys.temperature):
         r.fail("physics", dict(r.data), "at least one of mechanics and temperature must be on")
+    if phys.volumetric == "fbar" and not phys.mechanics:
+        r.fail("physics.volumetric", phys.volumetric, "F-bar needs physics.mechanics: true")
+    if phys.lumped_capacity and not phys.temperature:
+        r.fail("physics.lumped_capacity", True, "needs physics.temperature: true")
     r.finish()
 
     r = _Reader(source, "time", top.data.get("time"))
@@ -479,6 +491,9 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
     if solver.mumps_blr > 0 and not solver.reuse:
         r.fail("solver.mumps_blr", solver.mumps_blr,
                "approximate (BLR) factors need solver.reuse: true, whose GMRES corrects them")
+    if phys.volumetric == "fbar" and solver.linear != "mumps":
+        r.fail("solver.linear", solver.linear, "physics.volumetric: fbar needs the 'mumps' "
+               "stack (the fieldsplit stack knows only the u and ϑ blocks)")
     if solver.lag_jacobian and not (solver.reuse and solver.linear == "mumps"):
         r.fail("solver.lag_jacobian", solver.lag_jacobian,
                "modified Newton needs solver.linear: mumps with solver.reuse: true")

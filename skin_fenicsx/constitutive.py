@@ -13,7 +13,7 @@ __all__ = [
     "lame_parameters", "bulk_modulus", "kinematics", "free_energy", "piola_stress",
     "entropy", "closed_form_piola", "cauchy_stress", "green_lagrange",
     "duhamel_flux", "pennes_supply", "metabolic_supply", "reference_supply",
-    "thermoelastic_heating", "area_ratio", "newton_cooling_flux",
+    "thermoelastic_heating", "area_ratio", "newton_cooling_flux", "fbar", "fbar_stress",
 ]
 
 
@@ -126,3 +126,22 @@ def area_ratio(J, C, N, kind="nanson"):
 def newton_cooling_flux(theta, h, theta_ext, ratio=1.0):
     """Outward referential flux Q·N = h a (ϑ − ϑ_ext) of Newton cooling (eq. 4)."""
     return h * ratio * (theta - theta_ext)
+
+
+def fbar(F, J_bar):
+    """F̄ = (J̄/J)^(1/3) F: the isochoric part of F with the volume change J̄ (det F̄ = J̄).
+
+    With J̄ an average of J over a patch of cells, Ψ(F̄) enforces near-incompressibility
+    only in that average, which removes volumetric locking of P1/Q1 displacement.
+    """
+    return (J_bar / ufl.det(F)) ** (1.0 / 3.0) * F
+
+
+def fbar_stress(P_bar, F, J_bar):
+    """First Piola stress on F of the F-bar method, (J/J̄)^(2/3) P̄ with P̄ = ∂Ψ/∂F̄.
+
+    It is J σ̄ F⁻ᵀ for the Cauchy stress σ̄ = J̄⁻¹ P̄ F̄ᵀ of the modified gradient, i.e.
+    ∫ σ̄ : grad δu da on the current configuration pulled back to the reference one.
+    Equal to P̄ where J̄ = J (homogeneous deformations).
+    """
+    return (ufl.det(F) / J_bar) ** (2.0 / 3.0) * P_bar

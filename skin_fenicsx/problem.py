@@ -3,7 +3,9 @@
 The unknowns are displacement u (P1/Q1 vector) and absolute temperature ϑ (P1/Q1), in
 one mixed space when both are solved.  A scene that switches mechanics off gets a
 scalar heat problem on the reference mesh (F = I, no vector field is allocated); one
-that switches temperature off gets isothermal hyperelasticity at ϑ = ϑ0.
+that switches temperature off gets isothermal hyperelasticity at ϑ = ϑ0.  With
+``physics.volumetric: fbar`` the mixed space has one more field after u (and ϑ), the
+averaged volume change J̄ (DG0 on hexahedra, P1 on tetrahedra; see weakform.py).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from petsc4py import PETSc
 from . import compat
 from .config import Config, Indenter
 from .geometry import FACETS, Geometry
-from .weakform import Material, coupled_residual
+from .weakform import FBarFields, Material, coupled_residual, vertex_measure
 
 __all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
 
@@ -43,6 +45,7 @@ def patch_temperature(ind: Indenter, t: float) -> float:
 class _Fields:
     u_space: object | None  # (sub)space of u in W, None without mechanics
     T_space: object | None
+    J_space: object | None = None  # J̄ of physics.volumetric: fbar, else None
 
 
 class SkinProblem:
@@ -57,7 +60,16 @@ class SkinProblem:
         cell = compat.cell_name(mesh)
         el_u = compat.lagrange_element(cell, 1, shape=(3,))
         el_T = compat.lagrange_element(cell, 1)
-        if ph.mechanics and ph.temperature:
+        self._fbar = ph.mechanics and ph.volumetric == "fbar"
+        if self._fbar:  # J̄ after u (and ϑ): cell means on hexahedra, nodal on tetrahedra
+            self._J_cellwise = cell == "hexahedron"
+            el_J = compat.lagrange_element(cell, 0, family="DG") if self._J_cellwise else el_T
+            els = [el_u, el_T, el_J] if ph.temperature else [el_u, el_J]
+            self.W = compat.function_space(mesh, compat.mixed_element(els))
+            n = len(els)
+            self.fields = _Fields(self.W.sub(0), self.W.sub(1) if n == 3 else None,
+                                  self.W.sub(n - 1))
+        elif ph.mechanics and ph.temperature:
             self.W = compat.function_space(mesh, compat.mixed_element([el_u, el_T]))
             self.fields = _Fields(self.W.sub(0), self.W.sub(1))
         elif ph.mechanics:
@@ -76,9 +88,9 @@ class SkinProblem:
         self.T_patch = fem.Constant(mesh, PETSc.ScalarType(patch_temperature(cfg.indenter, 0.0)))
 
         self.material = self._material()
-        self.u, self.theta, self.u_n, self.theta_n, v, s = self._split()
         q = cfg.solver.quadrature_degree
         self.dx, self.ds = geometry.dx(q), geometry.ds(q)
+        self.u, self.theta, self.u_n, self.theta_n, v, s = self._split()
 
         self.h = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.h))
         self.T_ext = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.T_ext))
@@ -86,7 +98,7 @@ class SkinProblem:
             u=self.u, theta=self.theta, u_n=self.u_n, theta_n=self.theta_n, v=v, s=s,
             mat=self.material, dt=self.dt, dx=self.dx,
             ds_cool=self._cooling_measure(),
-            h=self.h, theta_ext=self.T_ext, sw=self.switches)
+            h=self.h, theta_ext=self.T_ext, sw=self.switches, fbar=self._jbar)
         self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
         self.bcs = self._boundary_conditions()
         self._collapse()
@@ -116,6 +128,17 @@ class SkinProblem:
         # u = 0 as a mesh constant (3 numbers, not a field): Grad u needs a domain; F = I.
         zero_u = fem.Constant(self.mesh, PETSc.ScalarType((0.0, 0.0, 0.0)))
         theta0 = self.material.theta0
+        self._jbar = None
+        if self._fbar:
+            parts, parts_n, tests = (ufl.split(self.w), ufl.split(self.w_n),
+                                     ufl.TestFunctions(self.W))
+            scale = max(layer.E / (2 * (1 + layer.nu)) for layer in self.cfg.layers)
+            self._jbar = FBarFields(parts[-1], parts_n[-1], tests[-1],
+                                    self.dx if self._J_cellwise else vertex_measure(self.dx),
+                                    fem.Constant(self.mesh, PETSc.ScalarType(scale)))
+            if ph.temperature:
+                return parts[0], parts[1], parts_n[0], parts_n[1], tests[0], tests[1]
+            return parts[0], theta0, parts_n[0], theta0, tests[0], None
         if ph.mechanics and ph.temperature:
             u, T = ufl.split(self.w)
             un, Tn = ufl.split(self.w_n)
@@ -183,6 +206,8 @@ class SkinProblem:
             f.x.array[:] = 0.0
             if self.fields.T_space is not None:
                 self._T_dofs_set(f, self.cfg.T_initial)
+            if self.fields.J_space is not None:
+                f.x.array[self._maps["Jbar"]] = 1.0  # J̄ = J = 1 undeformed
             f.x.scatter_forward()
 
     def _T_dofs_set(self, f, value):
@@ -216,10 +241,12 @@ class SkinProblem:
 
     # --------------------------------------------------------------- accessors
     def _collapse(self):
-        """Collapsed spaces of u and ϑ with their dof maps into W (built once)."""
+        """Collapsed spaces of u, ϑ (and J̄) with their dof maps into W (built once)."""
         self._maps, self._out = {}, {}
+        n_sub = self.W.num_sub_spaces
         for name, sub_index, space in (("u", 0, self.fields.u_space),
-                                       ("T", 1, self.fields.T_space)):
+                                       ("T", 1, self.fields.T_space),
+                                       ("Jbar", n_sub - 1, self.fields.J_space)):
             if space is None:
                 continue
             if space is self.W:
@@ -227,8 +254,8 @@ class SkinProblem:
             else:
                 V, dofs = self.W.sub(sub_index).collapse()
             self._maps[name] = np.asarray(dofs, dtype=np.int32)
-            self._out[name] = fem.Function(V, name="displacement" if name == "u"
-                                           else "temperature_K")
+            self._out[name] = fem.Function(V, name={"u": "displacement", "T": "temperature_K",
+                                                    "Jbar": "J_bar"}[name])
 
     def _extract(self, name):
         if name not in self._out:
@@ -247,9 +274,17 @@ class SkinProblem:
         return self._extract("u")
 
     def field_blocks(self):
-        """{field name: local owned dof indices in W}, for blockwise residual norms."""
+        """{field name: local owned dof indices in W}, for blockwise residual norms.
+
+        The J̄ rows of the F-bar option (a kinematic constraint scaled to stiffness) are
+        tested together with the displacement rows, in block ``u``.
+        """
         n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
-        return {k: m[m < n_owned] for k, m in self._maps.items()}
+        out = {k: m[m < n_owned] for k, m in self._maps.items() if k != "Jbar"}
+        if "Jbar" in self._maps:
+            jb = self._maps["Jbar"]
+            out["u"] = np.sort(np.concatenate([out["u"], jb[jb < n_owned]]))
+        return out
 
     def num_dofs(self) -> int:
         im = self.W.dofmap.index_map

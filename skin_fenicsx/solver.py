@@ -223,10 +223,15 @@ def min_jacobian(u, degree: int) -> float:
 class ConvergenceFailure(RuntimeError):
     """The time stepper could not continue; the message names time, step and reason."""
 
-    def __init__(self, t: float, step: int, dt: float, reason: str):
+    def __init__(self, t: float, step: int, dt: float, reason: str, cutbacks: int | None = None,
+                 limit: str = ""):
         self.t, self.step, self.dt, self.reason = t, step, dt, reason
+        self.cutbacks, self.limit = cutbacks, limit
+        after = "the allowed cutbacks" if cutbacks is None else \
+            f"{cutbacks} cutback{'s' if cutbacks != 1 else ''}"
+        why = f" ({limit})" if limit else ""
         super().__init__(f"step {step} from t = {t:.6g} s with dt = {dt:.3g} s failed "
-                         f"after the allowed cutbacks: {reason}")
+                         f"after {after}{why}: {reason}")
 
 
 @dataclass
@@ -303,7 +308,10 @@ class TimeStepper:
                 cut += 1
                 self.total_cutbacks += 1
                 if cut > ts.max_cutbacks or h / 2 < ts.dt_min:
-                    raise ConvergenceFailure(t, step + 1, h, why)
+                    limit = (f"time.max_cutbacks = {ts.max_cutbacks} reached"
+                             if cut > ts.max_cutbacks else
+                             f"halving dt again would pass time.dt_min = {ts.dt_min:g} s")
+                    raise ConvergenceFailure(t, step + 1, h, why, cutbacks=cut - 1, limit=limit)
                 h = h / 2
             self.problem.commit()
             t += h

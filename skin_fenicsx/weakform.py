@@ -2,6 +2,25 @@
 
 Backward Euler in time.  The same function serves the scenes and the manufactured-
 solution tests, which add a body force and an extra heat supply.
+
+Two options of the discretisation (``physics`` in a config, see docs/stability.md):
+
+* ``volumetric: fbar``: the free energy is evaluated at F̄ = (J̄/J)^(1/3) F, where J̄ is
+  an extra field of the state, an average of J: on hexahedra the cell mean (DG0,
+  ∫_cell (J̄ − J) r dV = 0: the mean-dilatation Q1/P0 element), on tetrahedra, whose J is
+  constant per cell already, the volume-weighted nodal average (P1, the same equation
+  with the vertex rule on the J̄ term).  Near-incompressibility is then enforced once
+  per cell of a hexahedral mesh, or once per node of a tetrahedral one, instead of at
+  every quadrature point, which removes the volumetric locking of P1/Q1 displacement as
+  ν -> 0.5.  The momentum residual is the current-configuration virtual work of
+  σ̄ = σ(F̄) pulled back (F-bar method); its tangent, like every tangent here, is
+  ``ufl.derivative`` of the residual, so Newton stays exact.
+* ``lumped_capacity: true``: the capacity term ∫ c_F (ϑ − ϑ_n)/Δt δϑ dV is integrated by
+  the vertex rule (weights |cell|/n_vertices at the cell's vertices), which makes its
+  matrix diagonal (row-sum lumping for P1 tetrahedra and affine Q1 hexahedra).  Backward
+  Euler with a consistent capacity matrix undershoots ahead of a steep thermal front when
+  Δt is small against h²/diffusivity; the lumped matrix removes that source of
+  maximum-principle violations.
 """
 
 from __future__ import annotations
@@ -14,7 +33,11 @@ import ufl
 from . import constitutive as cm
 from .config import Physics
 
-__all__ = ["Material", "Switches", "coupled_residual"]
+__all__ = ["Material", "Switches", "FBarFields", "vertex_measure", "coupled_residual"]
+
+#: Reference-cell volumes (basix reference cells) for the vertex rule.
+_REFERENCE_VOLUME = {"interval": 1.0, "triangle": 0.5, "tetrahedron": 1.0 / 6.0,
+                     "quadrilateral": 1.0, "hexahedron": 1.0}
 
 
 @dataclass(frozen=True)
@@ -42,26 +65,79 @@ class Material:
 Switches = Physics
 
 
+@dataclass(frozen=True)
+class FBarFields:
+    """The F-bar option's volume field: J̄ now and at the last step, and its test function.
+
+    ``dx`` is the measure of the J̄ term of the averaging equation ∫ (J̄ − J) r dV = 0
+    (the cell measure for DG0 J̄, :func:`vertex_measure` for the nodal average).
+    ``scale`` (N/mm², one number for the whole mesh, so that a nodal average stays a
+    plain volume average across layer interfaces) multiplies that equation so that its
+    rows carry a stiffness scale comparable to that of the momentum rows.
+    """
+    J_bar: Any
+    J_bar_n: Any
+    r: Any
+    dx: Any
+    scale: Any = 1.0
+
+
+def vertex_measure(dx):
+    """The cell measure ``dx`` (same domain and subdomain data) with the vertex rule.
+
+    Points: the reference cell's vertices; weights: reference volume / number of
+    vertices.  For P1/Q1 functions a mass-type form integrated so is diagonal.  Given as a
+    custom rule (tuples, not arrays, so that the form signature is plain text), because
+    the built-in ``vertex`` scheme of FFCx 0.5 knows only simplices.
+    """
+    import basix
+
+    domain = dx.ufl_domain()
+    cell = domain.ufl_cell().cellname()
+    pts = basix.geometry(getattr(basix.CellType, cell))
+    w = _REFERENCE_VOLUME[cell] / len(pts)
+    md = {"quadrature_rule": "custom", "quadrature_degree": 1,
+          "quadrature_points": tuple(tuple(float(c) for c in p) for p in pts),
+          "quadrature_weights": tuple(w for _ in pts)}
+    return ufl.Measure("dx", domain=domain, subdomain_data=dx.subdomain_data(), metadata=md)
+
+
 def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_cool,
                      h, theta_ext, sw: Switches, body_force=None, extra_supply=None,
-                     flux_data=None, ds_flux=None):
-    """The residual form R_u + R_ϑ.
+                     flux_data=None, ds_flux=None, fbar: FBarFields | None = None):
+    """The residual form R_u + R_ϑ (+ R_J̄ with the F-bar option).
 
     ``u``/``theta`` are the unknowns (``u`` may be a zero vector when mechanics is off,
     ``theta`` a constant ϑ0 when temperature is off), ``v``/``s`` their test functions
     (None for a field that is not solved).  ``extra_supply`` is a heat supply per
     reference volume; ``flux_data`` an outward referential flux on ``ds_flux`` (both
-    used by manufactured solutions).  Returns (form, dict of diagnostics expressions).
+    used by manufactured solutions).  ``fbar`` holds J̄ when ``sw.volumetric`` is
+    ``"fbar"``.  Returns (form, dict of diagnostics expressions).
     """
     F, J, C = cm.kinematics(u)
     th = ufl.variable(theta)
     lmbda, mu = cm.lame_parameters(mat.E, mat.nu)
-    P = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
+    volumetric = getattr(sw, "volumetric", "standard")
+    if volumetric == "fbar":
+        if fbar is None:
+            raise ValueError("volumetric = 'fbar' needs the J̄ field (fbar=FBarFields(...))")
+        F_m = ufl.variable(cm.fbar(F, fbar.J_bar))  # the gradient the energy sees
+        P_m = cm.piola_stress(F_m, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
+        P = cm.fbar_stress(P_m, F, fbar.J_bar)  # in equilibrium: ∫ P : Grad δu = 0
+    elif volumetric == "standard":
+        F_m = F
+        P = P_m = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
+    else:
+        raise ValueError(f"volumetric formulation {volumetric!r} is not 'standard' or 'fbar'")
     form = 0
+    heating = {}  # volumetric terms of R_ϑ that may drive ϑ outside its data's range
     if v is not None:
         form += ufl.inner(P, ufl.grad(v)) * dx
         if body_force is not None:
             form -= ufl.inner(body_force, v) * dx
+        if volumetric == "fbar":  # J̄ = an average of J (cell mean or nodal)
+            k = fbar.scale
+            form += k * fbar.J_bar * fbar.r * fbar.dx - k * J * fbar.r * dx
     if s is not None:
         Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
         supplies = []
@@ -70,15 +146,20 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
                                              mat.theta_art))
         if sw.metabolism:
             supplies.append(cm.metabolic_supply(mat.q_met))
-        form += mat.c_F * (th - theta_n) / dt * s * dx - ufl.inner(Q, ufl.grad(s)) * dx
+            heating["metabolic"] = cm.reference_supply(J, cm.metabolic_supply(mat.q_met))
+        dx_c = vertex_measure(dx) if getattr(sw, "lumped_capacity", False) else dx
+        form += mat.c_F * (th - theta_n) / dt * s * dx_c - ufl.inner(Q, ufl.grad(s)) * dx
         if supplies:
             form -= cm.reference_supply(J, sum(supplies)) * s * dx
         if extra_supply is not None:
             form -= extra_supply * s * dx
         if sw.thermoelastic_heating and sw.mechanics:
             F_n = ufl.Identity(len(u)) + ufl.grad(u_n)
-            H_e = cm.thermoelastic_heating(P, th, (F - F_n) / dt)
+            if volumetric == "fbar":
+                F_n = cm.fbar(F_n, fbar.J_bar_n)
+            H_e = cm.thermoelastic_heating(P_m, th, (F_m - F_n) / dt)
             form += H_e * s * dx
+            heating["thermoelastic"] = -H_e
         if ds_cool is not None:
             N = ufl.FacetNormal(ds_cool.ufl_domain())
             ratio = cm.area_ratio(J, C, N, sw.area_ratio if sw.mechanics else "none")
@@ -87,4 +168,9 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
             form += flux_data * s * ds_flux
     diagnostics = dict(F=F, J=J, C=C, P=P,
                        sigma=cm.cauchy_stress(P, F), E=cm.green_lagrange(F))
+    if volumetric == "fbar":
+        diagnostics["J_bar"] = fbar.J_bar
+    # Per reference volume, positive = heating; perfusion and cooling only pull ϑ towards
+    # ϑ_art and ϑ_ext, so they cannot take it outside the range of the data.
+    diagnostics["heating"] = heating
     return form, diagnostics

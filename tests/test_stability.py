@@ -1,0 +1,495 @@
+"""Stability in hard cases (issue 6): cutbacks, clean stops, F-bar, lumped capacity.
+
+* The time stepper: grows Δt after easy steps, cuts back (restoring the state) after a
+  failed Newton solve, a NaN residual or an inverted element, bounds the cutbacks and
+  then stops with a message naming time, step and reason; a stopped run keeps its
+  results up to the last good step on disk.
+* ``physics.volumetric: fbar``: exact for homogeneous deformations, exact tangent,
+  checkpoints across rank counts, and no volumetric locking at ν = 0.4999.
+* ``physics.lumped_capacity``: a diagonal capacity matrix on hexahedra and tetrahedra,
+  and the discrete maximum principle of a 1D thermal shock that the consistent matrix
+  violates.
+* The fast cases of ``scripts/stress_cases.py``.
+
+No expected number comes from a run: every check is an identity, a closed form or a
+property the method must have.
+"""
+
+import importlib.util
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import ufl
+import yaml
+from dolfinx import fem
+import dolfinx.fem.petsc as fem_petsc
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from conftest import CONFIGS, ROOT
+from skin_fenicsx import analytic as A
+from skin_fenicsx import compat, solver as solver_mod
+from skin_fenicsx.checkpoint import StateKeys, load_checkpoint, save_checkpoint
+from skin_fenicsx.config import ConfigError, TimeSpec, config_from_dict, load_config
+from skin_fenicsx.scene import SceneFailed, build_problem, run_scene
+from skin_fenicsx.solver import (ConvergenceFailure, NewtonResult, NewtonSolver, TimeStepper,
+                                 min_jacobian)
+from skin_fenicsx.verification import deformed_heated_state, taylor_test
+from skin_fenicsx.weakform import vertex_measure
+
+COMM = MPI.COMM_WORLD
+_spec = importlib.util.spec_from_file_location("stress_cases", ROOT / "scripts" / "stress_cases.py")
+SC = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(SC)
+
+
+def small_scene(**sections) -> dict:
+    """The demo scene on a coarse mesh (350 hexahedra), as a dict, with changes."""
+    data = yaml.safe_load((CONFIGS / "demo.yaml").read_text())
+    data["mesh"]["outer_cells"] = 3
+    return SC._set(data, **sections)
+
+
+# ======================================================== the time stepper (fakes)
+class FakeProblem:
+    """A scalar 'state' with the problem interface the stepper uses."""
+
+    def __init__(self):
+        self.w, self.w_n = 0.0, 0.0
+        self.t = 0.0
+        self.calls = []
+
+    def set_time(self, t, dt):
+        self.t, self.dt = t, dt
+
+    def predict(self, dt, dt_prev):
+        self.calls.append(("predict", self.w == self.w_n))
+        self.w = self.w_n
+
+    def restore(self):
+        self.calls.append(("restore",))
+        self.w = self.w_n
+
+    def commit(self):
+        self.w_n = self.w
+
+    def displacement(self):
+        return "u"
+
+
+class FakeNewton:
+    """Converges (3 iterations) iff ``ok(t_new, dt)``; a failure leaves garbage in w."""
+
+    def __init__(self, problem, ok, its=3):
+        self.p, self.ok, self.its = problem, ok, its
+        self.attempts = []
+
+    def solve(self):
+        p = self.p
+        good = self.ok(p.t, p.dt)
+        self.attempts.append((p.t, p.dt, good))
+        p.w = p.t if good else float("nan")
+        return NewtonResult(converged=good, iterations=self.its if good else 15,
+                            linear_iterations=0,
+                            reason="CONVERGED_FNORM_RELATIVE" if good else "DIVERGED_MAX_IT")
+
+
+def _stepper(ok, monkeypatch, minJ=lambda p: 0.9, **time):
+    spec = replace(TimeSpec(), **{"t_end": 4.0, "dt_max": 1.0, "dt_initial": 1.0,
+                                  "growth": 2.0, "easy_newton": 4, **time})
+    p = FakeProblem()
+    n = FakeNewton(p, ok)
+    monkeypatch.setattr(solver_mod, "min_jacobian", lambda u, q: minJ(p))
+    return p, n, TimeStepper(p, n, spec, breakpoints=[2.0], check_J=True)
+
+
+def test_stepper_cuts_back_restores_and_grows_again(monkeypatch):
+    """Newton fails for Δt > 0.3: halve until it converges, grow after easy steps."""
+    p, n, st = _stepper(lambda t, dt: dt <= 0.3, monkeypatch)
+    recs = []
+    t = st.run(0.0, 1.0, on_step=recs.append)
+    assert t == pytest.approx(4.0)
+    for (t_a, dt_a, good), nxt in zip(n.attempts, n.attempts[1:]):
+        if not good:  # a failure is retried from the same start with half the step
+            assert nxt[0] - nxt[1] == pytest.approx(t_a - dt_a)
+            assert nxt[1] == pytest.approx(dt_a / 2)
+    # every failed attempt was followed by a restore; every attempt started from w_n
+    assert sum(1 for c in p.calls if c[0] == "restore") == sum(1 for a in n.attempts if not a[2])
+    assert all(c[1] for c in p.calls if c[0] == "predict")
+    assert all(r.dt <= 0.3 + 1e-12 for r in recs)
+    assert any(r.cutbacks > 0 for r in recs)
+    # after an easy step without cutback the next attempt is growth * dt (up to dt_max,
+    # or trimmed to land on the breakpoint 2.0 / the end 4.0)
+    for r, nxt in zip(recs, recs[1:]):
+        if r.cutbacks == 0 and r.newton <= 4:
+            attempt = next(a for a in n.attempts if a[0] - a[1] == pytest.approx(r.t))
+            want = min(2.0 * r.dt, 1.0)
+            stop = 2.0 if r.t < 2.0 - 1e-12 else 4.0
+            assert attempt[1] == pytest.approx(min(want, stop - r.t))
+    times = [r.t for r in recs]
+    assert any(abs(x - 2.0) < 1e-12 for x in times)  # lands on the breakpoint
+    assert st.total_cutbacks == sum(r.cutbacks for r in recs)
+
+
+@pytest.mark.parametrize("limit", ["max_cutbacks", "dt_min"])
+def test_stepper_bounds_cutbacks_and_names_time_step_reason(monkeypatch, limit):
+    """Newton fails after t = 1.5: the run stops there with the reason and the limit."""
+    time = dict(max_cutbacks=3) if limit == "max_cutbacks" else dict(dt_min=0.2)
+    p, n, st = _stepper(lambda t, dt: t <= 1.5 + 1e-12, monkeypatch, dt_initial=0.5,
+                        dt_max=0.5, growth=1.0, **time)
+    recs = []
+    with pytest.raises(ConvergenceFailure) as info:
+        st.run(0.0, 0.5, on_step=recs.append)
+    exc = info.value
+    assert exc.t == pytest.approx(1.5) and exc.step == 4
+    assert recs[-1].t == pytest.approx(1.5) and recs[-1].step == 3
+    assert p.w_n == pytest.approx(1.5) and p.w == pytest.approx(1.5)  # last good state
+    msg = str(exc)
+    assert "step 4" in msg and "t = 1.5 s" in msg and "DIVERGED_MAX_IT" in msg
+    failed = [a for a in n.attempts if not a[2]]
+    if limit == "max_cutbacks":
+        assert len(failed) == 3 + 1 and "max_cutbacks = 3" in msg and "3 cutbacks" in msg
+    else:  # 0.5 -> 0.25 -> (0.125 < dt_min): two attempts
+        assert len(failed) == 2 and "dt_min" in msg
+        assert min(a[1] for a in n.attempts) >= 0.2
+
+
+def test_stepper_rejects_an_inverted_element(monkeypatch):
+    """A converged step with min J <= 0 is cut back like a failed one."""
+    p, n, st = _stepper(lambda t, dt: True, monkeypatch,
+                        minJ=lambda p: -0.1 if p.dt > 0.3 else 0.5)
+    recs = []
+    st.run(0.0, 1.0, on_step=recs.append)
+    assert recs and all(r.dt <= 0.3 for r in recs) and recs[0].cutbacks == 2
+    assert all(r.min_J == 0.5 for r in recs)
+    p, n, st = _stepper(lambda t, dt: True, monkeypatch, minJ=lambda p: 0.0, max_cutbacks=1)
+    with pytest.raises(ConvergenceFailure, match=r"inverted element \(min J = 0\)"):
+        st.run(0.0, 1.0)
+
+
+# ============================================================ the real solver
+def _solver(data):
+    cfg = config_from_dict(data)
+    problem = build_problem(cfg, COMM)
+    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
+                          problem.field_blocks(), cfg.solver, COMM)
+    return cfg, problem, newton
+
+
+def test_nan_residual_is_a_cutback_not_a_crash():
+    """An initial guess with inverted cells (ln J of J < 0: NaN) fails the attempt
+    cleanly; the stepper restores the state, halves Δt and goes on."""
+    cfg, problem, newton = _solver(small_scene(time={"t_end": 1.0, "dt_max": 0.5}))
+    stepper = TimeStepper(problem, newton, cfg.time, check_J=True)
+    u_dofs = problem._maps["u"]
+    X = problem.displacement().function_space.tabulate_dof_coordinates().repeat(3, axis=0)
+    X = X.reshape(-1, 3, 3)[:, :, :].diagonal(axis1=1, axis2=2).ravel()  # x, y, z per dof
+    real_predict, poisoned = problem.predict, []
+
+    def predict(dt, dt_prev):
+        real_predict(dt, dt_prev)
+        if not poisoned:  # first attempt only: u = -2 X, i.e. F = -I, J = -1 everywhere
+            problem.w.x.array[u_dofs] = -2.0 * X
+            problem.w.x.scatter_forward()
+            poisoned.append(True)
+
+    problem.predict = predict
+    results, real_solve = [], newton.solve
+    newton.solve = lambda: results.append(real_solve()) or results[-1]
+    recs = []
+    stepper.run(0.0, 0.5, on_step=recs.append)
+    newton.destroy()
+    first = results[0]
+    assert not first.converged
+    assert first.reason in ("DIVERGED_FNORM_NAN", "DIVERGED_FUNCTION_DOMAIN",
+                            "DIVERGED_LINE_SEARCH"), first.reason
+    assert recs[0].cutbacks == 1 and recs[0].dt == pytest.approx(0.25)
+    assert recs[-1].t == pytest.approx(1.0)
+    assert np.all(np.isfinite(problem.w.x.array))
+    assert min_jacobian(problem.displacement(), 2) > 0
+
+
+def _xdmf_times(path):
+    import re
+
+    return sorted({float(v) for v in re.findall(r'Time Value="([^"]+)"', path.read_text())})
+
+
+def test_failed_run_stops_clearly_and_keeps_results(shared_tmp):
+    """An absurd scene (12 mm into a 6 mm block) must stop; what was good stays on disk."""
+    data = small_scene(indenter={"depth": 12.0, "t_press": 4.0, "t_release": 8.0},
+                       time={"t_end": 8.0, "dt_max": 0.5, "max_cutbacks": 2},
+                       output={"fields_at": [8.0], "xdmf_every": 1, "checkpoint_every": 3})
+    cfg = config_from_dict(data)
+    out = shared_tmp / "failed"
+    with pytest.raises(SceneFailed) as info:
+        run_scene(cfg, out, comm=COMM, quiet=True)
+    COMM.barrier()
+    msg = str(info.value)
+    summary = json.loads((out / "summary.json").read_text())
+    t_last, n_good = summary["t_final"], summary["steps"]["steps"]
+    assert summary["status"] == "failed" and summary["message"] in msg
+    assert 0 < t_last < 8.0 and n_good > 0
+    assert f"step {n_good + 1} " in msg and f"t = {t_last:.6g} s" in msg
+    assert "cutbacks" in msg and ("Newton did not converge" in msg or "inverted" in msg)
+    assert f"results up to t = {t_last:g} s" in msg
+    rows = np.loadtxt(out / "probes.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert len(rows) == n_good + 1 and rows[0, 0] == 0.0
+    assert rows[-1, 0] == pytest.approx(t_last, abs=1e-9)
+    assert np.all(np.isfinite(rows))
+    times = _xdmf_times(out / "fields.xdmf")
+    assert times[-1] == pytest.approx(t_last) and len(times) == n_good + 1
+    meta = json.loads((out / "checkpoint" / "meta.json").read_text())
+    assert meta["t"] == pytest.approx(t_last) and meta["step"] == n_good
+    # the checkpoint holds the last good state: finite, not inverted
+    problem = build_problem(cfg, COMM)
+    load_checkpoint(out / "checkpoint", StateKeys(problem.W),
+                    {"w": problem.w, "w_n": problem.w_n, "w_nm1": problem.w_nm1})
+    assert np.all(np.isfinite(problem.w.x.array))
+    assert min_jacobian(problem.displacement(), 2) > 0
+    problem.set_time(t_last, 0.5)
+    T = problem.temperature()
+    n = T.function_space.dofmap.index_map.size_local
+    patch_T = COMM.allreduce(float(T.x.array[:n].max()) if n else -1.0, op=MPI.MAX)
+    assert patch_T == pytest.approx(cfg.indenter.T_press)
+
+
+@pytest.mark.serial
+def test_cli_failure_exits_3_with_the_message(tmp_path):
+    data = small_scene(solver={"max_it": 1}, time={"t_end": 1.0, "dt_max": 0.5,
+                                                   "max_cutbacks": 0})
+    path = tmp_path / "absurd.yaml"
+    path.write_text(yaml.safe_dump(data))
+    out = tmp_path / "run"
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, "-m", "skin_fenicsx", "run", str(path), "-o", str(out),
+                           "--quiet"], capture_output=True, text=True, cwd=ROOT, env=env,
+                          timeout=300)
+    assert proc.returncode == 3, proc.stderr
+    err = proc.stderr
+    assert "Traceback" not in err
+    assert "step 1 from t = 0 s" in err and "DIVERGED_MAX_IT" in err
+    assert "time.max_cutbacks = 0" in err and f"results up to t = 0 s are in {out}" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "failed" and summary["t_final"] == 0.0
+    rows = np.loadtxt(out / "probes.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert len(rows) == 1 and rows[0, 0] == 0.0
+
+
+def test_dt_grows_after_easy_steps():
+    cfg, problem, newton = _solver(small_scene(
+        indenter={"depth": 0.0}, time={"t_end": 2.0, "dt_max": 0.8, "dt_initial": 0.05,
+                                       "growth": 2.0, "easy_newton": 10}))
+    recs = []
+    TimeStepper(problem, newton, cfg.time).run(0.0, 0.05, on_step=recs.append)
+    newton.destroy()
+    dts = [r.dt for r in recs]
+    assert dts[:4] == pytest.approx([0.05, 0.1, 0.2, 0.4])
+    assert max(dts) == pytest.approx(0.8) and recs[-1].t == pytest.approx(2.0)
+
+
+# ================================================================== F-bar
+@pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
+def test_fbar_exact_for_homogeneous_compression(cell_type, shared_tmp):
+    """Confined compression to 70 % at 57 °C, ν = 0.4999: F-bar reproduces eq. 8."""
+    cfg = load_config(CONFIGS / "verification" / "confined_compression.yaml")
+    cfg = replace(cfg, layers=tuple(replace(l, nu=0.4999) for l in cfg.layers),
+                  physics=replace(cfg.physics, volumetric="fbar"),
+                  mesh=replace(cfg.mesh, cell_type=cell_type))
+    res = A.check_compression(cfg, shared_tmp / cell_type)
+    scale = max(abs(p) for p in res["P_closed"])
+    assert res["status"] == "completed"
+    assert res["P_max_abs_error"] < 1e-9 * scale
+    assert abs(res["top_force"][0] / res["top_force"][1] - 1) < 1e-9
+    assert abs(res["J"][0] / res["J"][1] - 1) < 1e-9
+
+
+def test_fbar_tangent_is_the_derivative_of_the_residual():
+    """Taylor test in random directions of u, ϑ and J̄ at a deformed, heated state."""
+    cfg = config_from_dict(small_scene(physics={"volumetric": "fbar"}))
+    problem = build_problem(cfg, COMM)
+    rng = np.random.default_rng(7 + COMM.rank)
+    for f, s in ((problem.w, 1.0), (problem.w_n, 0.8)):
+        deformed_heated_state(problem, f, s)  # u and ϑ; J̄ set apart from J:
+        f.x.array[problem._maps["Jbar"]] = 1.0 - s * 0.05
+        f.x.scatter_forward()
+    problem.set_time(0.5, 0.5)
+    dw = fem.Function(problem.W)
+    for name, scale in (("u", 1e-3), ("T", 0.1), ("Jbar", 1e-3)):
+        idx = problem._maps[name]
+        dw.x.array[idx] = scale * rng.uniform(-1, 1, len(idx))
+    compat.petsc_vec(dw).ghostUpdate(addv=PETSc.InsertMode.INSERT,
+                                     mode=PETSc.ScatterMode.FORWARD)
+    eps = [2.0 ** -k for k in range(6)]
+    res = taylor_test(problem.residual, problem.jacobian, problem.w, dw, eps,
+                      problem.field_blocks(), COMM)
+    for block in ("u", "T"):
+        assert min(res[block]["order1"]) >= 1.9, (block, res[block])
+        assert np.all(np.abs(np.array(res[block]["order0"]) - 1) < 0.1), (block, res[block])
+
+
+def test_fbar_state_checkpoint_is_independent_of_rank_count(shared_tmp):
+    """J̄ (DG0 on hexahedra, P1 on tetrahedra) is keyed by cell / node input index."""
+    for cell in ("hexahedron", "tetrahedron"):
+        data = small_scene(physics={"volumetric": "fbar"}, mesh={"cell_type": cell})
+        cfg = config_from_dict(data)
+        problem = build_problem(cfg, COMM)
+        keys = StateKeys(problem.W)
+        # fill each component with a function of its dof coordinate
+        x = _dof_points(problem)
+        for f in (problem.w, problem.w_n, problem.w_nm1):
+            f.x.array[:] = x[:, 0] + 2 * x[:, 1] + 3 * x[:, 2] + 10 * x[:, 3]
+        d = shared_tmp / f"ck-{cell}"
+        save_checkpoint(d, keys, {"w": problem.w}, {"t": 1.0}, COMM)
+        all_keys = np.concatenate(COMM.allgather(keys.keys[keys.owned]))
+        assert len(np.unique(all_keys)) == len(all_keys) == problem.num_dofs()
+        if COMM.rank == 0:  # restore on one rank, into another partition
+            self_p = build_problem(cfg, MPI.COMM_SELF)
+            load_checkpoint(d, StateKeys(self_p.W), {"w": self_p.w})
+            y = _dof_points(self_p)
+            want = y[:, 0] + 2 * y[:, 1] + 3 * y[:, 2] + 10 * y[:, 3]
+            assert np.allclose(self_p.w.x.array, want, atol=1e-12)
+        COMM.barrier()
+
+
+def _dof_points(problem):
+    """(x, y, z, field index) of every local dof of problem.W (cell midpoints for DG0)."""
+    n = len(problem.w.x.array)
+    out = np.zeros((n, 4))
+    for k, (name, idx) in enumerate(problem._maps.items()):
+        V = problem._out[name].function_space
+        xs = V.tabulate_dof_coordinates()
+        bs = V.dofmap.index_map_bs
+        xs = np.repeat(xs, bs, axis=0)
+        out[idx, :3] = xs[: len(idx)]
+        out[idx, 3] = k + (np.arange(len(idx)) % bs) / 10
+    return out
+
+
+def test_fbar_removes_volumetric_locking():
+    """Punch test (stress_cases.punch_scene), hexahedra, levels k = 1, 2.
+
+    Locking-free means the mesh error does not blow up as ν -> 1/2: from k = 1 to
+    k = 2 the F-bar force changes at ν = 0.4999 by no more than twice its change at
+    ν = 0.3, and it stays within a factor 2 of the ν = 0.49 force (incompressibility
+    makes the response at most mildly stiffer).  The standard formulation locks: its
+    force at ν = 0.4999 is more than 5 times the F-bar one and halves with refinement.
+    """
+    F = {(nu, vol, k): SC.punch_force(SC.punch_scene(nu, vol, k), COMM)["force"]
+         for nu in (0.3, 0.49, 0.4999) for vol in ("standard", "fbar") for k in (1, 2)}
+    change = {nu: abs(F[nu, "fbar", 1] / F[nu, "fbar", 2] - 1) for nu in (0.3, 0.4999)}
+    assert change[0.4999] <= 2 * change[0.3], (change, F)
+    assert F[0.4999, "fbar", 2] < 2 * F[0.49, "fbar", 2]
+    assert F[0.4999, "standard", 2] > 5 * F[0.4999, "fbar", 2]
+    assert F[0.4999, "standard", 1] > 2 * F[0.4999, "standard", 2]
+    # at ν = 0.3 both formulations approximate the same force
+    assert abs(F[0.3, "standard", 2] / F[0.3, "fbar", 2] - 1) < change[0.3] + 0.05
+
+
+@pytest.mark.slow
+def test_fbar_tetrahedra_remove_locking():
+    """As above on tetrahedra (nodal-average J̄), levels 2 and 3."""
+    F = {(nu, vol, k): SC.punch_force(SC.punch_scene(nu, vol, k, "tetrahedron"), COMM)["force"]
+         for nu in (0.3, 0.4999) for vol in ("standard", "fbar") for k in (2, 3)}
+    change = {nu: abs(F[nu, "fbar", 2] / F[nu, "fbar", 3] - 1) for nu in (0.3, 0.4999)}
+    assert change[0.4999] <= 2 * change[0.3], (change, F)
+    assert F[0.4999, "standard", 3] > 5 * F[0.4999, "fbar", 3]
+
+
+# ========================================================== lumped capacity
+@pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
+def test_vertex_rule_capacity_matrix_is_the_row_sum(cell_type):
+    """The vertex rule gives a diagonal matrix with the consistent matrix's row sums."""
+    from dolfinx import mesh as dmesh
+
+    m = dmesh.create_box(COMM, [np.zeros(3), np.array([2.0, 1.0, 0.1])], [3, 2, 2],
+                         getattr(dmesh.CellType, cell_type))
+    V = compat.function_space(m, compat.lagrange_element(cell_type, 1))
+    u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
+    dx = ufl.Measure("dx", domain=m, metadata={"quadrature_degree": 2})
+    mats = []
+    for meas in (vertex_measure(dx), dx):
+        M = fem_petsc.assemble_matrix(fem.form(3.0 * u * v * meas))
+        M.assemble()
+        mats.append(M)
+    lumped, consistent = mats
+    d = lumped.getDiagonal()
+    off = lumped.copy()
+    off.setDiagonal(d * 0.0)
+    off.assemble()
+    assert off.norm() < 1e-14 * d.norm()
+    ones = consistent.createVecRight()
+    ones.set(1.0)
+    rows = consistent.createVecLeft()
+    consistent.mult(ones, rows)
+    rows.axpy(-1.0, d)
+    assert rows.norm() < 1e-12 * d.norm()
+    assert d.sum() == pytest.approx(3.0 * 2.0 * 1.0 * 0.1, rel=1e-12)
+
+
+def _shock_1d(lumped, cell="hexahedron"):
+    """Heat only, the whole top face stepped to 90 °C, no sources, Δt = 0.05 s:
+    the data are 37 and 90 °C and nothing can produce anything outside [37, 90]."""
+    data = small_scene(physics={"mechanics": False, "perfusion": False, "metabolism": False,
+                                "lumped_capacity": lumped},
+                       boundary={"top": "whole"}, mesh={"cell_type": cell},
+                       time={"t_end": 0.2, "dt_max": 0.05, "dt_initial": 0.05},
+                       output={"fields_at": [0.2]})
+    return SC.run_case(data, COMM)
+
+
+def test_lumped_capacity_keeps_the_maximum_principle_of_a_1d_shock():
+    """Backward Euler with a consistent capacity matrix undershoots ahead of the front
+    when Δt << h²/diffusivity (here 0.05 s against 0.7 s in the dermis cells); with the
+    lumped one the 1D system is an M-matrix and ϑ stays in [37, 90] °C."""
+    cons, lump = _shock_1d(False), _shock_1d(True)
+    assert cons["allow_cold_K"] == 0.0 and lump["allow_cold_K"] == 0.0  # no sources
+    assert cons["status"] == lump["status"] == "converged"
+    assert cons["T_min_C"] < 37.0 - 1e-3  # the consistent matrix does violate it
+    assert lump["T_min_C"] >= 37.0 - 1e-9 and lump["T_max_C"] <= 90.0 + 1e-9
+    assert cons["violation_cold_K"] > 1e-3 and lump["violation_cold_K"] < 1e-9
+
+
+# ===================================================== the hard-case suite (fast)
+@pytest.mark.parametrize("key", [k for k, _, _, fast in SC.CASES if fast])
+def test_fast_stress_case(key):
+    """The fast cases of scripts/stress_cases.py on the coarse mesh: they must reach
+    t_end through cutbacks if need be, land on both stage ends, keep J > 0 and give
+    finite temperatures.  (Their maximum-principle numbers are reported, not asserted:
+    the consistent capacity matrix is allowed to undershoot.)"""
+    data = SC.case_scene(key, quick=True)
+    r = SC.run_case(data, COMM)
+    assert r["status"] == "converged", r["message"]
+    times = [row[0] for row in r["rows"]]
+    assert any(abs(t - 25.0) < 1e-9 for t in times) and times[-1] == pytest.approx(50.0)
+    assert r["min_J"] > 0
+    assert np.all(np.isfinite(np.array(r["rows"])))
+
+
+def test_temperature_bounds_follow_the_data():
+    cfg = config_from_dict(small_scene())
+    cold, hot = SC.temperature_bounds(cfg)
+    assert cold == pytest.approx(25.0 + 273.15) and hot == pytest.approx(90.0 + 273.15)
+    cfg = config_from_dict(small_scene(surface={"T_ext": 37.0}))
+    assert SC.temperature_bounds(cfg)[0] == pytest.approx(37.0 + 273.15)
+
+
+# ================================================================ config keys
+@pytest.mark.parametrize("physics,solver,key", [
+    ({"volumetric": "mixed"}, {}, "physics.volumetric"),
+    ({"volumetric": "fbar", "mechanics": False}, {}, "physics.volumetric"),
+    ({"volumetric": "fbar"}, {"linear": "fieldsplit"}, "solver.linear"),
+    ({"lumped_capacity": "yes"}, {}, "physics.lumped_capacity"),
+    ({"lumped_capacity": True, "temperature": False}, {}, "physics.lumped_capacity"),
+])
+def test_new_physics_keys_are_validated(physics, solver, key):
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        config_from_dict(small_scene(physics=physics, solver=solver))
