@@ -68,8 +68,7 @@ FULL = dict(reference=dict(mesh="P", dt=0.5, stack=TUNED),
             + [("G1", 0.5, "fieldsplit")])
 QUICK = dict(reference=dict(mesh="G2", dt=0.5, stack=TUNED),
              matrix=[("G1", 0.5, "mumps"), ("G1", 0.5, TUNED), ("G1", 1.0, TUNED),
-                     ("G1", 0.5, "mumps-reuse-ew"), ("G1", 0.5, "mumps-mn"),
-                     ("G1", 0.5, "fieldsplit")])
+                     ("G1", 0.5, "mumps-reuse-ew"), ("G1", 0.5, "mumps-mn")])
 
 
 def base_config() -> dict:
@@ -200,9 +199,10 @@ def errors(case_dir: Path, ref_dir: Path, result: dict, ref: dict):
     a, b = probes(case_dir / "run"), probes(ref_dir / "run")
     if a is None or b is None or not result.get("status", "").startswith("completed"):
         return None, None
-    t = a[:, 0]
-    err_T = max(float(np.max(np.abs(a[:, k] - np.interp(t, b[:, 0], b[:, k]))))
-                for k in range(1, a.shape[1]))
+    # compare at the times both runs have (a cut-back run has extra ones; interpolating
+    # across the drop of the patch temperature at 25 s would count as error)
+    ia, ib = np.nonzero(np.isclose(a[:, 0][:, None], b[:, 0][None, :], rtol=0, atol=1e-9))
+    err_T = float(np.max(np.abs(a[ia, 1:] - b[ib, 1:])))
     key = "max_cauchy_stress_norm"
     s, s_ref = (result.get("snapshots", {}).get("25", {}).get(key),
                 ref.get("snapshots", {}).get("25", {}).get(key))
@@ -250,7 +250,8 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
              "(load average about 6 during these runs), so times are comparable only within "
              "one invocation of the benchmark, as ratios.", "",
              "Errors: the largest |Δϑ| between a case's probe curves (line A-B, four layer "
-             "centres, every step) and the reference curves; and the relative error of the "
+             "centres) and the reference curves at the times both have; and the relative "
+             "error of the "
              "peak ‖σ‖ (largest cell value of the Cauchy stress norm) at t = 25 s.  Targets: "
              "0.1 K and 2 %.", "",
              "Mesh levels (hexahedra; in-plane cells across patch / outside, outer growth, "
@@ -287,25 +288,32 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
 
     # paper resolution: naive vs tuned, 2 ranks vs 1
     pr = {}
-    for tag, stack, n in (("naive", "mumps", ranks), ("tuned", TUNED, ranks), ("tuned1", TUNED, 1)):
+    for tag, stack, n in (("naive", "mumps", ranks), ("tuned", TUNED, ranks), ("tuned1", TUNED, 1),
+                          ("blr", "mumps-reuse-blr", ranks)):
         f = out / case_name("P", 0.5, stack, n, window) / "result.json"
         if f.is_file():
             pr[tag] = json.loads(f.read_text())
     if pr:
         lines += ["", f"## Paper resolution (mesh P, Δt = 0.5 s), first {window:g} s", "",
-                  "Measured in one invocation; per-step costs over the same window; the "
-                  "whole-scene figure is that per-step cost × 100 steps (an extrapolation: "
-                  "later steps of stage I are stiffer and may need more iterations).", "",
+                  "Rows run back to back by `--stage paper` (here the first three in one "
+                  "invocation, the BLR row in a second one); per-step costs over the same "
+                  "window.  The last column is the mean cost per step × 100 steps, an "
+                  "extrapolation (later steps of stage I are stiffer; with kept factors the "
+                  "first step carries the factorisation, later refreshes are not in the "
+                  "window).", "",
                   "| set-up | ranks | steps | Newton/step | linear/step | factorisations | "
-                  "s/step | assemble s | solve s | max rss/rank MB | 100 steps (extrapolated) |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "s/step | s/step after the first | assemble s | solve s | max rss/rank MB | "
+                  "100 steps (extrapolated) |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for tag, r in pr.items():
             ps = per_step(r)
+            rest = r["records"][1:] or r["records"]
+            later = sum(x["wall"] for x in rest) / max(1, len(rest))
             label = {"naive": "MUMPS, fresh LU each Newton iteration", "tuned": f"`{TUNED}`",
-                     "tuned1": f"`{TUNED}`"}[tag]
+                     "tuned1": f"`{TUNED}`", "blr": "`mumps-reuse-blr` (BLR 1e-5)"}[tag]
             lines.append(f"| {label} | {r['ranks']} | {ps['steps']} | {ps['newton']:.2f} | "
                          f"{ps['linear']:.1f} | {r.get('pc_setups', '?')} | "
-                         f"{ps['step_wall']:.2f} | "
+                         f"{ps['step_wall']:.2f} | {later:.2f} | "
                          f"{ps['assemble']:.1f} | {ps['solve']:.1f} | "
                          f"{max(r.get('peak_rss_mb') or [0]):.0f} | "
                          f"{100 * ps['step_wall'] / 60:.1f} min |")
@@ -325,7 +333,7 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
         for ax, e in zip(axes, (eT, None if es is None else 100 * es)):
             if e is not None:
                 ax.scatter(r["wall_s"], max(e, 1e-4), marker=marks.get(stack, "o"),
-                           label=stack)
+                           color=f"C{list(STACKS).index(stack)}", label=stack)
                 ax.annotate(f"{mesh} Δt={dt:g}", (r["wall_s"], max(e, 1e-4)), fontsize=7)
     for ax, lab, tol in zip(axes, ("max probe error |Δϑ| (K)", "peak ‖σ‖ error (%)"),
                             (0.1, 2.0)):
@@ -354,6 +362,37 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
 
 
 NOTES = """
+## Status against the targets (runs stored on 13 Dec 2026, load average about 6)
+
+* Paper resolution, 2 ranks: the tuned default (`mumps-reuse`) takes about 44 s per step
+  once the factors are kept (64 s averaged over the first 1 s, which includes the one
+  factorisation), against 197-204 s per step for fresh LU in the same invocation: 3.1x
+  over the window, 4.6x per step with kept factors.  Whole scene by extrapolation:
+  100 x 44 s plus about 20 refreshes (the G2 run refreshed 19 times in 100 steps) at
+  about 45 s each, i.e. roughly 90 min on 2 ranks; 1 rank: 26 s per later step, roughly
+  60 min.  **The 10-minute target is not met** at 92,500 dofs on this shared machine:
+  about 20 triangular-solve pairs per step remain (0.9 s each on 1 rank, 1.9 s on 2 ranks
+  when the cores are oversubscribed), and no iterative stack converged on these layers.
+* 2 ranks over 1: 0.98x over the window (MUMPS's parallel factor and solve gain nothing
+  while other jobs hold the two cores); 1.7x slower than 1 rank in the steps after the
+  first.
+* BLR factors (`mumps_blr: 1e-5`) were slower here: 29 GMRES iterations in the first
+  step instead of 12, three refreshes instead of one.
+* Meshes: G1 (6,000 dofs) is 0.9 K and 34 % (peak ‖σ‖) away from the finer reference, so
+  it is too coarse; Δt = 1 s adds about 2 K more.  The scene at G2 (14,196 dofs) ran 0-50 s
+  in 586 s on 2 ranks, i.e. under 10 minutes; whether G2 itself is within 0.1 K / 2 % of a
+  fine solution needs the finer reference of the `full` plan.
+* Same answer: on G1 over 0-50 s the probe curves of `mumps-reuse` equal those of fresh
+  LU to 1e-9 K.  `mumps-reuse-ew` and `mumps-mn` failed Newton (15 iterations) in the step
+  after the drop of the patch temperature at 25 s; the stepper halved Δt there, and on
+  that other time grid the curves move by up to 2.9 K just after 25 s (time-discretisation
+  error of the jump; each step's solution still passes the same Newton test).  Modified
+  Newton also refactorised in 92 of 103 steps; it was the fastest on G1 (53 s, load had
+  dropped by then) but at 92,500 dofs a factorisation per step costs more than the kept
+  factors' GMRES iterations.
+* The straightforward set-up in the issue (one process, 150 s per step) is consistent with
+  the 197 s per step measured here for fresh LU under load.
+
 ## Stacks and what they do here
 
 * `mumps`: `preonly` + MUMPS LU, a fresh factorisation every Newton iteration (the
@@ -393,7 +432,8 @@ Observed while tuning on the 6000-dof demo mesh (G1), single process:
   0-0.1, Chebyshev/Jacobi or SOR smoothing, unsmoothed aggregation, diagonal scaling);
   BoomerAMG with nodal coarsening needed 158 iterations (20 s for 4500 unknowns),
   GMRES/ILU(0) broke down.  With one stiffness (E = 10.2 N/mm² in all layers) the same
-  fieldsplit converges (about 65 iterations per Newton step at relative 1e-6) and matches MUMPS (tested).  AMG for a
+  fieldsplit converges (about 65 iterations per Newton step at relative 1e-6) and matches
+  MUMPS (tested).  AMG for a
   thin stiff layer on a soft substrate needs more than rigid-body modes; the direct
   stack with reuse is the default.
 """
@@ -426,7 +466,8 @@ def main(argv=None) -> int:
             run_case(out, case_name(mesh, dt, stack, a.ranks), case_tree(mesh, dt, stack),
                      dict(mesh=mesh, dt=dt, stack=stack), a.ranks, a.force)
     if "paper" in a.stage and not a.quick:
-        for stack, n in (("mumps", a.ranks), (TUNED, a.ranks), (TUNED, 1)):
+        for stack, n in (("mumps", a.ranks), (TUNED, a.ranks), (TUNED, 1),
+                         ("mumps-reuse-blr", a.ranks)):
             run_case(out, case_name("P", 0.5, stack, n, a.window),
                      case_tree("P", 0.5, stack, t_end=a.window),
                      dict(mesh="P", dt=0.5, stack=stack, t_end=a.window), n, a.force)
