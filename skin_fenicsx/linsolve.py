@@ -83,7 +83,8 @@ def configure(snes: PETSc.SNES, spec, prefix: str, space=None, blocks=None,
 
     ``space`` is the (mixed) function space and ``blocks`` {field: local owned dof
     indices} as given by ``SkinProblem.field_blocks()``; the fieldsplit stack needs
-    both, and the Jacobian matrix ``A`` when displacement is the only field.  Returns the PETSc objects that must stay alive as long as the solver.
+    both, and the Jacobian matrix ``A`` when displacement is the only field.  Returns
+    the PETSc objects that must stay alive as long as the solver.
     """
     opts = PETSc.Options()
     p = prefix
