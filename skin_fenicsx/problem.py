@@ -97,7 +97,7 @@ class SkinProblem:
         self.residual, self.diagnostics = coupled_residual(
             u=self.u, theta=self.theta, u_n=self.u_n, theta_n=self.theta_n, v=v, s=s,
             mat=self.material, dt=self.dt, dx=self.dx,
-            ds_cool=self._cooling_measure(),
+            ds_cool=self.cooling_measure(),
             h=self.h, theta_ext=self.T_ext, sw=self.switches, fbar=self._jbar)
         self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
         self.bcs = self._boundary_conditions()
@@ -148,7 +148,7 @@ class SkinProblem:
             return self.w, theta0, self.w_n, theta0, ufl.TestFunction(self.W), None
         return zero_u, self.w, zero_u, self.w_n, None, ufl.TestFunction(self.W)
 
-    def _cooling_measure(self):
+    def cooling_measure(self):
         """Newton cooling acts on the top face outside the indenter data, if enabled."""
         b = self.cfg.boundary
         if not (self.cfg.physics.temperature and b.cooling) or b.top == "whole":

@@ -22,7 +22,8 @@ from .problem import SkinProblem
 from .sections import SectionSampler
 from .solver import ConvergenceFailure, NewtonSolver, TimeStepper
 
-__all__ = ["run_scene", "SceneFailed", "SceneInterrupted", "build_problem", "git_revision"]
+__all__ = ["run_scene", "SceneFailed", "SceneInterrupted", "build_problem", "build_solvers",
+           "git_revision"]
 
 
 class SceneFailed(RuntimeError):
@@ -47,6 +48,18 @@ def build_problem(cfg: Config, comm=MPI.COMM_WORLD, mesh_out: Path | None = None
     geometry = create_geometry(block_spec_from_config(cfg), comm, mesh_file=cfg.mesh.file,
                                write_to=mesh_out)
     return SkinProblem(geometry, cfg)
+
+
+def build_solvers(problem: SkinProblem, cfg: Config, comm=MPI.COMM_WORLD):
+    """The Newton solver and the time stepper of a scene's problem."""
+    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
+                          problem.field_blocks(), cfg.solver, comm)
+    ind = cfg.indenter
+    stepper = TimeStepper(problem, newton, cfg.time,
+                          breakpoints=[ind.t_press, ind.t_release, *cfg.output.fields_at],
+                          check_J=cfg.physics.mechanics,
+                          quadrature_degree=cfg.solver.quadrature_degree)
+    return newton, stepper
 
 
 def _log(comm, msg):
@@ -120,13 +133,7 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
     log(f"[skin-fenicsx] scene '{cfg.name}': {geo.num_cells()} {cfg.mesh.cell_type} cells "
         f"{geo.cells_per_layer()}, {problem.num_dofs()} dofs, {comm.size} rank(s)")
 
-    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
-                          problem.field_blocks(), cfg.solver, comm)
-    ind = cfg.indenter
-    stepper = TimeStepper(problem, newton, cfg.time,
-                          breakpoints=[ind.t_press, ind.t_release, *cfg.output.fields_at],
-                          check_J=cfg.physics.mechanics,
-                          quadrature_degree=cfg.solver.quadrature_degree)
+    newton, stepper = build_solvers(problem, cfg, comm)
     names = [layer.name for layer in cfg.layers]
     labels = names if cfg.output.probe_depths is None else \
         [f"z{d:g}mm" for d in cfg.probe_depths]

@@ -550,7 +550,7 @@ def energy_balance(cfg, comm=MPI.COMM_WORLD) -> dict:
     if ph.metabolism:
         q += cm.metabolic_supply(mat.q_met)
     source = fem.form(q * problem.dx) if ph.perfusion or ph.metabolism else None
-    ds_cool = problem._cooling_measure()
+    ds_cool = problem.cooling_measure()
     cooling = fem.form(cm.newton_cooling_flux(th, problem.h, problem.T_ext) * ds_cool) \
         if ds_cool is not None else None
     value = lambda f: comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) if f else 0.0  # noqa
