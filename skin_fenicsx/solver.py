@@ -93,6 +93,7 @@ class NewtonSolver:
         s = self.settings
         opts = PETSc.Options()
         p = self.prefix
+        before = set(opts.getAll())
         opts[p + "snes_type"] = "newtonls"
         opts[p + "snes_linesearch_type"] = s.linesearch
         opts[p + "snes_max_it"] = s.max_it
@@ -103,6 +104,19 @@ class NewtonSolver:
         self._fresh = True  # the next Jacobian evaluation rebuilds the preconditioner
         self.snes.setFromOptions()
         self.snes.getKSP().setFromOptions()
+        # PETSc 3.18 holds at most 512 options: keep ours out of the database between
+        # solves and put them back for each solve (MUMPS reads its own at factorisation).
+        mine = {k: v for k, v in opts.getAll().items() if k not in before}
+        self._options = mine
+        self._set_options(False)
+
+    def _set_options(self, on: bool):
+        opts = PETSc.Options()
+        for key, value in self._options.items():
+            if on:
+                opts[key] = value
+            else:
+                opts.delValue(key)
 
     # -------------------------------------------------------------- callbacks
     def _residual(self, snes, x, b):
@@ -175,13 +189,17 @@ class NewtonSolver:
         self._pc_setups = 0
         t0 = _time.perf_counter()
         stale = self.reuse and not self._fresh
-        reason, its, lin = self._solve_once()
-        retried = False
-        if reason <= 0 and stale:  # maybe the kept preconditioner: once more, fresh
-            self.refresh_preconditioner()
-            retried = True
-            reason, its2, lin2 = self._solve_once()
-            its, lin = its + its2, lin + lin2
+        self._set_options(True)
+        try:
+            reason, its, lin = self._solve_once()
+            retried = False
+            if reason <= 0 and stale:  # maybe the kept preconditioner: once more, fresh
+                self.refresh_preconditioner()
+                retried = True
+                reason, its2, lin2 = self._solve_once()
+                its, lin = its + its2, lin + lin2
+        finally:
+            self._set_options(False)
         total = _time.perf_counter() - t0
         self.x.copy(self.wvec)
         self.wvec.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
