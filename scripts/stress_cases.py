@@ -294,6 +294,11 @@ def run_case(data: dict, comm=MPI.COMM_WORLD, log=None) -> dict:
         i_min, i_max = int(np.argmin(tmin)), int(np.argmax(tmax))
         below = (mon.cold - a_cold) - tmin  # > 0: colder than the data allow
         above = tmax - (mon.hot + a_hot)
+        late = t > cfg.indenter.t_press + 1e-9  # stage II: after the patch temperature drop
+        if late.any():
+            out.update(T_min_II_C=float(tmin[late].min() - KELVIN),
+                       t_T_min_II=float(t[late][int(np.argmin(tmin[late]))]),
+                       T_max_II_C=float(tmax[late].max() - KELVIN))
         out.update(T_min_C=float(tmin[i_min] - KELVIN), t_T_min=float(t[i_min]),
                    T_max_C=float(tmax[i_max] - KELVIN), t_T_max=float(t[i_max]),
                    allow_cold_K=float(a_cold[-1]), allow_hot_K=float(a_hot[-1]),
@@ -414,6 +419,47 @@ def shock_scene(lumped: bool, dt: float, cell: str = "hexahedron", quick: bool =
 SHOCK_DT = (0.05, 0.5, 2.5)
 
 
+def mmatrix_check(data: dict, comm=MPI.COMM_WORLD) -> dict:
+    """Sign structure of the Newton matrix of a heat-only scene (at its Δt).
+
+    Backward Euler keeps the discrete maximum principle if this matrix is an M-matrix:
+    positive diagonal, no positive off-diagonal entry (and diagonal dominance).  Returns
+    the largest positive off-diagonal entry relative to its row's diagonal, where it is
+    (the row's node: x, y, depth in mm), and how many rows have one above 1e-12 of it.
+    Assembled without boundary conditions: a positive entry in the column of a Dirichlet
+    node (the patch) is exactly what pulls its neighbour away from the data.
+    """
+    from dolfinx import fem
+    import dolfinx.fem.petsc as fem_petsc
+
+    from skin_fenicsx.scene import build_problem
+
+    cfg = config_from_dict(data)
+    problem = build_problem(cfg, comm)
+    problem.set_time(cfg.time.dt_initial, cfg.time.dt_initial)
+    A = fem_petsc.assemble_matrix(fem.form(problem.jacobian))
+    A.assemble()
+    indptr, cols, vals = A.getValuesCSR()
+    r0 = A.getOwnershipRange()[0]
+    x = problem.W.tabulate_dof_coordinates()
+    worst, where, count = 0.0, None, 0
+    for i in range(len(indptr) - 1):
+        c, v = cols[indptr[i]:indptr[i + 1]], vals[indptr[i]:indptr[i + 1]]
+        d = v[c == r0 + i]
+        off = v[c != r0 + i]
+        if not d.size or not off.size:
+            continue
+        ratio = float(off.max() / d[0])
+        if ratio > 1e-12:
+            count += 1
+        if ratio > worst:
+            worst, where = ratio, [float(x[i, 0]), float(x[i, 1]), cfg.thickness - float(x[i, 2])]
+    A.destroy()
+    best = max(comm.allgather((worst, where)), key=lambda t: t[0])
+    return dict(max_ratio=best[0], at=best[1], rows=comm.allreduce(count, op=MPI.SUM),
+                n=problem.num_dofs())
+
+
 def run_shock(quick=False, log=print, t_end: float = 5.0) -> dict:
     rows = []
     runs = [(cell, dt, lumped, False) for cell in ("hexahedron", "tetrahedron")
@@ -433,11 +479,17 @@ def run_shock(quick=False, log=print, t_end: float = 5.0) -> dict:
         log(f"  {cell} dt={dt} lumped={lumped} mechanics={mech}: min "
             f"{r.get('T_min_C'):.3f} °C at t = {r.get('t_T_min')}, "
             f"{r.get('T_min_at')}, violation {r.get('violation_cold_K'):.3g} K")
-    return dict(rows=rows, t_end=t_end)
+    mm = []
+    for cell in ("hexahedron", "tetrahedron"):
+        for lumped in (False, True):
+            r = mmatrix_check(shock_scene(lumped, 0.5, cell, quick, t_end))
+            mm.append(dict(cell=cell, lumped=lumped, **r))
+            log(f"  M-matrix check {cell} lumped={lumped}: {r}")
+    return dict(rows=rows, t_end=t_end, mmatrix=mm)
 
 
 # ------------------------------------------------------------------- cases
-def run_cases(keys, quick=False, log=print) -> dict:
+def run_cases(keys, quick=False, log=print, save=None) -> dict:
     out = {}
     for key, title, make, _ in CASES:
         if keys and key not in keys:
@@ -452,6 +504,8 @@ def run_cases(keys, quick=False, log=print) -> dict:
         r["probe_error"] = probe_distance(r, ref)
         r.pop("rows")
         out[key] = r
+        if save is not None:
+            save(key, r)
         log(f"    {r['status']} {r['message']} steps={r['steps']} cut={r['cutbacks']} "
             f"minJ={r['min_J']} T=[{r.get('T_min_C')}, {r.get('T_max_C')}] "
             f"probe err={r['probe_error']} ({r['wall']:.0f} s)")
@@ -459,6 +513,10 @@ def run_cases(keys, quick=False, log=print) -> dict:
 
 
 # ------------------------------------------------------------------ report
+def _xyz(p):
+    return "({:.2f}, {:.2f}, {:.2f})".format(*(round(v, 6) + 0.0 for v in p))
+
+
 def _f(x, fmt="{:.3g}", none="—"):
     return none if x is None else fmt.format(x)
 
@@ -467,9 +525,13 @@ def render(results: dict, command: str) -> str:
     meta = results.get("meta", {})
     L = ["# Stability of the solver in hard cases", "",
          "Made by `scripts/stress_cases.py` (the numbers below are its output in "
-         "`docs/stability.json`). Command:", "", "```", command, "```", "",
-         f"Stack: {meta.get('versions', '?')}, {meta.get('ranks', 1)} rank(s), "
-         f"written {meta.get('date', '?')}.", ""]
+         "`docs/stability.json`; each command re-renders the whole page, and a later "
+         "command replaces the rows of the sections and cases it names). Commands, in "
+         "the order they were run:", "", "```", command, "```", "",
+         "Stack: " + ", ".join(f"{k} {v}" for k, v in meta.get("versions", {}).items())
+         + f"; {meta.get('ranks', 1)} rank(s); one core shared with other jobs (wall times "
+         f"are indicative only); written {meta.get('date', '?')}.", ""]
+    L += findings(results)
     L += ["## What the solver does when a step is hard", "",
           "`solver.TimeStepper` runs backward Euler with steps of at most `time.dt_max` that "
           "land on the stage breakpoints. A step is rejected, the state restored to the last "
@@ -495,13 +557,14 @@ def render(results: dict, command: str) -> str:
               f"{m['cells']} Q1 hexahedra; Δt ≤ 0.5 s unless stated), changed as the first "
               "column says. *Cutbacks*: rejected attempts over the run. *min J*: over the "
               "quadrature points of all accepted steps. *ϑ min / max*: over all nodes and "
-              "accepted steps. *Bounds*: the coldest and hottest temperature datum (initial "
+              "accepted steps. *Data*: the coldest and hottest temperature datum (initial "
               "value, patch, bottom, arterial, ambient). *Beyond data*: how far ϑ went below "
               "the coldest / above the hottest datum. *Allowance*: how far the heating terms "
               "could carry it beyond, ∫ max_x(s⁻/c_F) dt and ∫ max_x(s⁺/c_F) dt with "
               "s = J q_met − H_e, the only source that conduction, perfusion and cooling "
               "cannot produce (a rigorous but loose bound: the maximum is over the whole "
-              "mesh; see `Monitor` in the script). *Violation*: beyond data minus allowance, "
+              "mesh; see `Monitor` in the script). *Violation*: the largest excess, over the "
+              "steps, beyond the data widened by the allowance accumulated up to that step, "
               "i.e. what no term of the model explains. *Probe error*: the largest "
               "difference of the four probe curves ϑ − ϑ_core (layer centres on the line "
               "A–B) from the same case run with Δt/4 (≤ 0.125 s), over the time both runs "
@@ -510,7 +573,10 @@ def render(results: dict, command: str) -> str:
               "data °C | beyond data K (below / above) | allowance K (cold / hot) | "
               "violation K | probe error K (probe, t s) | wall s |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for key, r in cases.items():
+        order = [k for k, *_ in CASES if k in cases] + [k for k in cases if
+                                                          k not in {c[0] for c in CASES}]
+        for key in order:
+            r = cases[key]
             res = "converged" if r["status"] == "converged" else \
                 f"**stopped at t = {r['t_final']:.4g} s**"
             bounds = beyond = allow = "—"
@@ -521,7 +587,8 @@ def render(results: dict, command: str) -> str:
             viol = "—" if r.get("violation_cold_K") is None else \
                 f"{max(r['violation_cold_K'], r['violation_hot_K']):.3g}"
             pe = r.get("probe_error")
-            pes = "—" if pe is None else f"{pe['max_K']:.3g} ({pe['probe']}, {pe['at_t']:.3g})"
+            pes = "—" if pe is None or pe["probe"] is None else \
+                f"{pe['max_K']:.3g} ({pe['probe']}, {pe['at_t']:.3g})"
             if r["reference"]["status"] != "converged":
                 pes += f"; reference stopped at {r['reference']['t_final']:.4g} s"
             L.append(f"| {r['title']} | {res} | {r['steps']} | {r['cutbacks']} | "
@@ -533,6 +600,15 @@ def render(results: dict, command: str) -> str:
             L += ["", "Runs that stopped, with the solver's message:", ""]
             for k, r in stopped:
                 L.append(f"- {r['title']}: `{r['message']}`")
+        late = [k for k in order if cases[k].get("T_min_II_C") is not None]
+        if late:
+            L += ["", "Stage II alone (t > 25 s, after the patch temperature drops to 37 °C):",
+                  "", "| case | ϑ min °C (t s) | ϑ max °C | data °C |", "|---|---|---|---|"]
+            for k in late:
+                r = cases[k]
+                L.append(f"| {r['title']} | {r['T_min_II_C']:.3f} ({r['t_T_min_II']:.3g}) | "
+                         f"{r['T_max_II_C']:.2f} | [{r['cold_K'] - KELVIN:.0f}, "
+                         f"{r['hot_K'] - KELVIN:.0f}] |")
         L += [""]
     lock = results.get("locking")
     if lock:
@@ -562,18 +638,20 @@ def render(results: dict, command: str) -> str:
     shock = results.get("shock")
     if shock:
         L += ["## Thermal shock: consistent against lumped capacity", "",
-              "The 90 °C patch on the unindented demo block (the full coupled model), "
+              "The 90 °C patch on the unindented demo block, heat conduction only (rigid "
+              "conductor, `physics.mechanics: false`) or the full coupled model, "
               f"0 ≤ t ≤ {shock['t_end']:g} s with constant Δt, Newton cooling towards "
               "ϑ_ext = 37 °C instead of 25 °C so that every temperature datum is 37 or 90 °C: "
               "any ϑ below 37 °C minus the heating allowance is a violation of the maximum "
-              "principle. Hexahedra: the demo mesh; tetrahedra: the same block and layers "
-              "(gmsh, prisms split into tetrahedra).", "",
+              "principle (heat only: the allowance is zero but for q_met, 1e-4 K/s). "
+              "Hexahedra: the demo mesh; tetrahedra: the same block and layers (gmsh, "
+              "prisms split into tetrahedra).", "",
               "| model | cell | Δt s | capacity | ϑ min °C (t s) | where (x, y, depth) mm | "
               "ϑ max °C | cold allowance K | violation below K | violation above K |",
               "|---|---|---|---|---|---|---|---|---|---|"]
         for r in shock["rows"]:
             at = r.get("T_min_at")
-            where = "—" if at is None else "({:.2f}, {:.2f}, {:.2f})".format(*at)
+            where = "—" if at is None else _xyz(at)
             L.append(f"| {'coupled' if r.get('mechanics') else 'heat only'} | {r['cell']} | "
                      f"{r['dt']:g} | {'lumped' if r['lumped'] else 'consistent'}"
                      f" | {_f(r['T_min_C'], '{:.3f}')} ({_f(r['t_T_min'], '{:.3g}')}) | {where} | "
@@ -581,10 +659,98 @@ def render(results: dict, command: str) -> str:
                      f"{_f(r['violation_cold_K'], '{:.3g}')} | "
                      f"{_f(r['violation_hot_K'], '{:.3g}')} |")
         L += [""]
-    notes = results.get("notes")
-    if notes:
-        L += ["## Reading the numbers", "", notes, ""]
+        if shock.get("mmatrix"):
+            L += ["Why: the Newton matrix of the heat-only scene at Δt = 0.5 s (capacity/Δt + "
+                  "conduction + perfusion, `mmatrix_check` in the script). Backward Euler keeps "
+                  "the discrete maximum principle when it is an M-matrix, i.e. has no positive "
+                  "off-diagonal entry. The consistent capacity matrix has positive off-diagonal "
+                  "entries everywhere; lumping removes its share, but the conduction matrix of flat "
+                  "Q1 cells (0.02 mm × 0.5 mm and flatter) couples in-plane neighbours with "
+                  "positive entries, and so do obtuse tetrahedra, mildly. The coldest hexahedral "
+                  "node is the first top node beside the patch edge, in the 0.02 mm stratum "
+                  "corneum, whose cells are 25 times wider than thick: the hot patch node "
+                  "pulls it down through such an entry. Removing that would need conduction "
+                  "matrices without positive couplings (less flat cells, or a vertex rule for "
+                  "the conduction term too); neither is offered here.", "",
+                  "| cell | capacity | rows with a positive off-diagonal | of dofs | "
+                  "largest positive off-diagonal / diagonal | at (x, y, depth) mm |",
+                  "|---|---|---|---|---|---|"]
+            for r in shock["mmatrix"]:
+                at = "—" if r["at"] is None else _xyz(r["at"])
+                L.append(f"| {r['cell']} | {'lumped' if r['lumped'] else 'consistent'} | "
+                         f"{r['rows']} | {r['n']} | {r['max_ratio']:.3g} | {at} |")
+            L += [""]
     return "\n".join(L)
+
+
+def coupling_number(layer: dict, nu: float, T: float = 90.0 + KELVIN) -> float:
+    """ϑ (3ακ)² / (c_F κ): the thermoelastic coupling of a layer (adiabatic ΔT per
+    unit of the heating it opposes); ≪ 1 for the paper's data, not as ν -> 1/2."""
+    E, a = layer["E"], layer["alpha"]
+    kappa = E / (3 * (1 - 2 * nu))
+    return T * 9 * a * a * kappa / (layer["rho"] * layer["c"])
+
+
+def findings(results: dict) -> list[str]:
+    """The main numbers in sentences (generated from the results, not typed)."""
+    from skin_fenicsx.config import PAPER_LAYERS
+
+    L = ["## Findings", ""]
+    cases = results.get("cases", {})
+    if cases:
+        conv = [r["title"] for r in cases.values() if r["status"] == "converged"]
+        stop = [r for r in cases.values() if r["status"] != "converged"]
+        cut = sum(r["cutbacks"] for r in cases.values())
+        L.append(f"- Hard cases: {len(conv)} of {len(cases)} runs reach t = 50 s "
+                 f"({cut} cutbacks over all runs); "
+                 + ("none stopped." if not stop else
+                    "stopped cleanly, with the message of the solver: " +
+                    "; ".join(f"{r['title']} at t = {r['t_final']:.4g} s" for r in stop) + "."))
+        fb = [(k, r) for k, r in cases.items() if k.endswith("-fbar") and
+              r["status"] != "converged" and cases.get(k[:-5], {}).get("status") == "converged"]
+        if fb:
+            L.append("- F-bar is less robust than the standard formulation in the most extreme "
+                     "scenes: " + "; ".join(
+                         f"{r['title']} stopped at t = {r['t_final']:.4g} s after min J fell to "
+                         f"{r['min_J']:.2g}, where the standard run reached 50 s with min J "
+                         f"{cases[k[:-5]]['min_J']:.2g}" for k, r in fb) +
+                     ". Its volume constraint acts on the average of J over a cell, so J may "
+                     "vary inside a cell at the cost of shear energy only (the locked standard "
+                     "formulation forbids that, which keeps it stiff, robust and wrong).")
+        sc = PAPER_LAYERS["stratum_corneum"]
+        L.append("- Thermoelastic coupling ϑ(3ακ)²/(c_F κ) of the stratum corneum at 90 °C: "
+                 + ", ".join(f"{coupling_number(sc, nu):.2g} at ν = {nu}"
+                             for nu in (0.48, 0.49, 0.499, 0.4999))
+                 + ". Near ν = 1/2 the heating terms, not conduction, set ϑ where the tissue "
+                 "changes volume: the allowance columns grow accordingly.")
+    lock = results.get("locking")
+    if lock:
+        def err(cell, nu, vol, k):
+            for r in lock["rows"]:
+                if (r["cell"], r["nu"], r["volumetric"], r["k"]) == (cell, nu, vol, k):
+                    return 100 * r["rel_error"]
+            return float("nan")
+        for cell, k in (("hexahedron", 2), ("tetrahedron", 2)):
+            L.append(f"- Locking ({cell}, level k = {k}): punch-force error at ν = 0.4999 "
+                     f"{err(cell, 0.4999, 'standard', k):+.0f} % standard, "
+                     f"{err(cell, 0.4999, 'fbar', k):+.0f} % F-bar (at ν = 0.3: "
+                     f"{err(cell, 0.3, 'standard', k):+.0f} % and "
+                     f"{err(cell, 0.3, 'fbar', k):+.0f} %).")
+    shock = results.get("shock")
+    if shock:
+        def viol(cell, dt, lumped, mech=False):
+            for r in shock["rows"]:
+                if (r["cell"], r["dt"], r["lumped"], r.get("mechanics", False)) == \
+                        (cell, dt, lumped, mech):
+                    return r["violation_cold_K"]
+            return float("nan")
+        for cell in ("hexahedron", "tetrahedron"):
+            L.append(f"- Maximum principle, 90 °C shock, heat only, {cell}: undershoot below "
+                     "37 °C " + ", ".join(
+                         f"{viol(cell, dt, False):.3g} K consistent / "
+                         f"{viol(cell, dt, True):.3g} K lumped at Δt = {dt:g} s"
+                         for dt in SHOCK_DT) + ".")
+    return L + [""]
 
 
 def main(argv=None) -> int:
@@ -602,10 +768,16 @@ def main(argv=None) -> int:
     results = json.loads(data_file.read_text()) if data_file.is_file() else {}
     sections = [s for s in args.sections.split(",") if s]
     keys = [k for k in args.cases.split(",") if k]
+    def save_case(key, r):  # after every case: a crash later loses nothing
+        results.setdefault("cases", {})[key] = r
+        if comm.rank == 0:
+            data_file.parent.mkdir(parents=True, exist_ok=True)
+            data_file.write_text(json.dumps(results, indent=1, default=float) + "\n")
+
     for sec in sections:
         log(f"== {sec}")
         if sec == "cases":
-            results.setdefault("cases", {}).update(run_cases(keys, args.quick, log))
+            results.setdefault("cases", {}).update(run_cases(keys, args.quick, log, save_case))
         elif sec == "locking":
             results["locking"] = run_locking(args.quick, log)
         elif sec == "shock":
@@ -621,7 +793,7 @@ def main(argv=None) -> int:
     if args.quick:
         cmd += " --quick"
     results.setdefault("commands", [])
-    if cmd not in results["commands"]:
+    if sections and cmd not in results["commands"]:
         results["commands"].append(cmd)
     if comm.rank == 0:
         data_file.parent.mkdir(parents=True, exist_ok=True)

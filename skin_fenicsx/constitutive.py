@@ -14,6 +14,7 @@ __all__ = [
     "entropy", "closed_form_piola", "cauchy_stress", "green_lagrange",
     "duhamel_flux", "pennes_supply", "metabolic_supply", "reference_supply",
     "thermoelastic_heating", "area_ratio", "newton_cooling_flux", "fbar", "fbar_stress",
+    "thermal_volume_change",
 ]
 
 
@@ -145,3 +146,12 @@ def fbar_stress(P_bar, F, J_bar):
     Equal to P̄ where J̄ = J (homogeneous deformations).
     """
     return (ufl.det(F) / J_bar) ** (2.0 / 3.0) * P_bar
+
+
+def thermal_volume_change(theta, alpha, theta0):
+    """J_ϑ = exp(3α(ϑ − ϑ0)): the volume change of free thermal expansion to first order.
+
+    (Ψ's stress-free J at ϑ has ln J = 3α(ϑ − ϑ0) + O((α(ϑ − ϑ0))²).)  The F-bar option
+    averages J/J_ϑ, the mechanical part of the volume change.
+    """
+    return ufl.exp(3 * alpha * (theta - theta0))

@@ -201,14 +201,36 @@ class SkinProblem:
 
     # ------------------------------------------------------------------- state
     def initialise(self):
-        """u = 0, ϑ = T_initial (default ϑ_core) everywhere."""
+        """u = 0, ϑ = T_initial (default ϑ_core) everywhere (and J̄ consistent with both)."""
+        J_bar0 = self._initial_J_bar() if self.fields.J_space is not None else None
         for f in (self.w, self.w_n, self.w_nm1):
             f.x.array[:] = 0.0
             if self.fields.T_space is not None:
                 self._T_dofs_set(f, self.cfg.T_initial)
-            if self.fields.J_space is not None:
-                f.x.array[self._maps["Jbar"]] = 1.0  # J̄ = J = 1 undeformed
+            if J_bar0 is not None:
+                f.x.array[self._maps["Jbar"]] = J_bar0
             f.x.scatter_forward()
+
+    def _initial_J_bar(self):
+        """J̄ of u = 0 at ϑ = T_initial: the average of 1/J_ϑ (1 if T_initial = ϑ_core)."""
+        import dolfinx.fem.petsc as fem_petsc
+
+        from .constitutive import thermal_volume_change
+
+        V = self._out["Jbar"].function_space
+        T0 = self.cfg.T_initial if self.fields.T_space is not None else self.cfg.T_core
+        r = ufl.TestFunction(V)
+        dT = fem.Constant(self.mesh, PETSc.ScalarType(T0))
+        inv = 1.0 / thermal_volume_change(dT, self.material.alpha, self.material.theta0)
+        vecs = []
+        for form in (inv * r * self.dx, r * self._jbar.dx):
+            b = fem_petsc.assemble_vector(fem.form(form))
+            b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+            b.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            with b.localForm() as loc:
+                vecs.append(loc.array.copy())
+            b.destroy()
+        return vecs[0] / vecs[1]
 
     def _T_dofs_set(self, f, value):
         f.x.array[self._maps["T"]] = value

@@ -5,16 +5,22 @@ solution tests, which add a body force and an extra heat supply.
 
 Two options of the discretisation (``physics`` in a config, see docs/stability.md):
 
-* ``volumetric: fbar``: the free energy is evaluated at F̄ = (J̄/J)^(1/3) F, where J̄ is
-  an extra field of the state, an average of J: on hexahedra the cell mean (DG0,
-  ∫_cell (J̄ − J) r dV = 0: the mean-dilatation Q1/P0 element), on tetrahedra, whose J is
-  constant per cell already, the volume-weighted nodal average (P1, the same equation
-  with the vertex rule on the J̄ term).  Near-incompressibility is then enforced once
-  per cell of a hexahedral mesh, or once per node of a tetrahedral one, instead of at
-  every quadrature point, which removes the volumetric locking of P1/Q1 displacement as
-  ν -> 0.5.  The momentum residual is the current-configuration virtual work of
-  σ̄ = σ(F̄) pulled back (F-bar method); its tangent, like every tangent here, is
-  ``ufl.derivative`` of the residual, so Newton stays exact.
+* ``volumetric: fbar``: the free energy is evaluated at F̄ = (Ĵ/J)^(1/3) F with
+  Ĵ = J̄ J_ϑ, where J_ϑ = exp(3α(ϑ − ϑ0)) is the thermal volume change and J̄, an extra
+  field of the state, an average of the mechanical volume change J/J_ϑ: on hexahedra
+  the cell mean (DG0, ∫_cell (J̄ − J/J_ϑ) r dV = 0: the mean-dilatation Q1/P0 element),
+  on tetrahedra, whose J is constant per cell already, the volume-weighted nodal average
+  (P1, the same equation with the vertex rule on the J̄ term).  Near-incompressibility
+  is then enforced once per cell of a hexahedral mesh, or once per node of a tetrahedral
+  one, instead of at every quadrature point, which removes the volumetric locking of
+  P1/Q1 displacement as ν -> 0.5.  Only the mechanical part is averaged: the thermal
+  expansion of a cell across which ϑ varies stays pointwise (averaging J itself would
+  leave a thermal pressure 3ακ(ϑ − ϑ̄) within the cell that nothing balances when κ is
+  large).  Homogeneous states (J/J_ϑ uniform) give F̄ = F: the F-bar solution is then
+  exactly the standard one.  The momentum residual is the current-configuration virtual
+  work of σ̄ = σ(F̄) pulled back (F-bar method); its tangent, like every tangent here,
+  is ``ufl.derivative`` of the residual, so Newton stays exact.  The thermoelastic
+  heating is −ϑ ∂²Ψ/∂ϑ∂F̄ : dF̄/dt (derivative at fixed F̄).
 * ``lumped_capacity: true``: the capacity term ∫ c_F (ϑ − ϑ_n)/Δt δϑ dV is integrated by
   the vertex rule (weights |cell|/n_vertices at the cell's vertices), which makes its
   matrix diagonal (row-sum lumping for P1 tetrahedra and affine Q1 hexahedra).  Backward
@@ -121,9 +127,12 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     if volumetric == "fbar":
         if fbar is None:
             raise ValueError("volumetric = 'fbar' needs the J̄ field (fbar=FBarFields(...))")
-        F_m = ufl.variable(cm.fbar(F, fbar.J_bar))  # the gradient the energy sees
+        # Ĵ = J̄ J_ϑ, with J_ϑ of the plain expression ``theta``, not of the variable
+        # ``th``: ∂/∂ϑ (entropy, H_e) is then taken at fixed F̄.
+        J_hat = fbar.J_bar * cm.thermal_volume_change(theta, mat.alpha, mat.theta0)
+        F_m = ufl.variable(cm.fbar(F, J_hat))  # the gradient the energy sees
         P_m = cm.piola_stress(F_m, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
-        P = cm.fbar_stress(P_m, F, fbar.J_bar)  # in equilibrium: ∫ P : Grad δu = 0
+        P = cm.fbar_stress(P_m, F, J_hat)  # in equilibrium: ∫ P : Grad δu = 0
     elif volumetric == "standard":
         F_m = F
         P = P_m = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
@@ -135,9 +144,10 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
         form += ufl.inner(P, ufl.grad(v)) * dx
         if body_force is not None:
             form -= ufl.inner(body_force, v) * dx
-        if volumetric == "fbar":  # J̄ = an average of J (cell mean or nodal)
+        if volumetric == "fbar":  # J̄ = an average of J/J_ϑ (cell mean or nodal)
             k = fbar.scale
-            form += k * fbar.J_bar * fbar.r * fbar.dx - k * J * fbar.r * dx
+            J_mech = J / cm.thermal_volume_change(theta, mat.alpha, mat.theta0)
+            form += k * fbar.J_bar * fbar.r * fbar.dx - k * J_mech * fbar.r * dx
     if s is not None:
         Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
         supplies = []
@@ -156,7 +166,8 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
         if sw.thermoelastic_heating and sw.mechanics:
             F_n = ufl.Identity(len(u)) + ufl.grad(u_n)
             if volumetric == "fbar":
-                F_n = cm.fbar(F_n, fbar.J_bar_n)
+                F_n = cm.fbar(F_n, fbar.J_bar_n * cm.thermal_volume_change(
+                    theta_n, mat.alpha, mat.theta0))
             H_e = cm.thermoelastic_heating(P_m, th, (F_m - F_n) / dt)
             form += H_e * s * dx
             heating["thermoelastic"] = -H_e

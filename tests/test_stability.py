@@ -312,6 +312,21 @@ def test_fbar_exact_for_homogeneous_compression(cell_type, shared_tmp):
     assert abs(res["J"][0] / res["J"][1] - 1) < 1e-9
 
 
+@pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
+def test_fbar_exact_for_free_thermal_expansion(cell_type, shared_tmp):
+    """A free block heated by 30 K (T_initial ≠ ϑ_core, so J̄ starts at the average of
+    1/J_ϑ), ν = 0.4999: F-bar gives the closed-form stretch and no stress."""
+    cfg = load_config(CONFIGS / "verification" / "free_expansion.yaml")
+    cfg = replace(cfg, layers=tuple(replace(l, nu=0.4999) for l in cfg.layers),
+                  physics=replace(cfg.physics, volumetric="fbar"),
+                  mesh=replace(cfg.mesh, cell_type=cell_type))
+    res = A.check_free_expansion(cfg, shared_tmp / cell_type)
+    assert res["status"] == "completed"
+    assert abs(res["J"][0] / res["J"][1] - 1) < 1e-9
+    assert abs(res["green_strain_norm"][0] / res["green_strain_norm"][1] - 1) < 1e-9
+    assert res["cauchy_stress_norm"][0] < 1e-9 * res["stress_scale"]
+
+
 def test_fbar_tangent_is_the_derivative_of_the_residual():
     """Taylor test in random directions of u, ϑ and J̄ at a deformed, heated state."""
     cfg = config_from_dict(small_scene(physics={"volumetric": "fbar"}))
