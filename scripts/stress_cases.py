@@ -592,7 +592,7 @@ def render(results: dict, command: str) -> str:
             if r["reference"]["status"] != "converged":
                 pes += f"; reference stopped at {r['reference']['t_final']:.4g} s"
             L.append(f"| {r['title']} | {res} | {r['steps']} | {r['cutbacks']} | "
-                     f"{_f(r['min_J'], '{:.4f}')} | {_f(r.get('T_min_C'), '{:.2f}')} "
+                     f"{_f(r['min_J'], '{:.4g}')} | {_f(r.get('T_min_C'), '{:.2f}')} "
                      f"({_f(r.get('t_T_min'), '{:.3g}')}) | {_f(r.get('T_max_C'), '{:.2f}')} | "
                      f"{bounds} | {beyond} | {allow} | {viol} | {pes} | {r['wall']:.0f} |")
         stopped = [(k, r) for k, r in cases.items() if r["status"] != "converged"]
