@@ -59,7 +59,7 @@ def _kill_after(cmd, probes, n_rows, cwd):
 def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, ranks):
     if max(ranks) > 1 and MPIRUN is None:
         pytest.skip("mpirun not available")
-    cfg = _scene(tmp_path)
+    cfg = _scene(tmp_path, t_end=15.0)  # 30 steps: long enough to be killed after 4
     ref = tmp_path / "ref"
     subprocess.run(_cmd(ranks[0], "run", str(cfg), "--output", str(ref), "--quiet"),
                    cwd=tmp_path, env=ENV, check=True, capture_output=True, timeout=600,
