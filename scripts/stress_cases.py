@@ -237,19 +237,13 @@ class Monitor:
 
 def run_case(data: dict, comm=MPI.COMM_WORLD, log=None) -> dict:
     """Run one scene dict through the real solver path; never raises on non-convergence."""
-    from skin_fenicsx.scene import build_problem
-    from skin_fenicsx.solver import ConvergenceFailure, NewtonSolver, TimeStepper
+    from skin_fenicsx.scene import build_problem, build_solvers
+    from skin_fenicsx.solver import ConvergenceFailure
 
     cfg = config_from_dict(data)
     wall0 = time.perf_counter()
     problem = build_problem(cfg, comm)
-    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
-                          problem.field_blocks(), cfg.solver, comm)
-    ind = cfg.indenter
-    stepper = TimeStepper(problem, newton, cfg.time,
-                          breakpoints=[ind.t_press, ind.t_release, *cfg.output.fields_at],
-                          check_J=cfg.physics.mechanics,
-                          quadrature_degree=cfg.solver.quadrature_degree)
+    newton, stepper = build_solvers(problem, cfg, comm)
     mon = Monitor(problem, cfg)
     real_solve = newton.solve
 
