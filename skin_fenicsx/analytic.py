@@ -114,25 +114,23 @@ def pennes_steady(layers, blood, T_top, T_bottom, perfusion=True, metabolism=Tru
     rhs[row] = T_bottom - p["c"](d)
     coef = np.linalg.solve(M, rhs)
 
-    def theta(depth):
+    def evaluate(depth, c, a, b, factor):
+        """Σ over the layer holding each depth of factor_i (c + C1 a + C2 b)(z)."""
         depth = np.atleast_1d(np.asarray(depth, dtype=float))
         out = np.empty_like(depth)
         for j, D in enumerate(depth):
             i = min(int(np.searchsorted(tops, D, side="right")) - 1, n - 1)
             z, pc = D - tops[i], pieces[i]
-            out[j] = pc["c"](z) + coef[2 * i] * pc["a"](z) + coef[2 * i + 1] * pc["b"](z)
+            out[j] = factor(i) * (pc[c](z) + coef[2 * i] * pc[a](z)
+                                  + coef[2 * i + 1] * pc[b](z))
         return out
+
+    def theta(depth):
+        return evaluate(depth, "c", "a", "b", lambda i: 1.0)
 
     def flux(depth):
         """k ϑ' (d/d depth) just inside the layer containing ``depth``."""
-        depth = np.atleast_1d(np.asarray(depth, dtype=float))
-        out = np.empty_like(depth)
-        for j, D in enumerate(depth):
-            i = min(int(np.searchsorted(tops, D, side="right")) - 1, n - 1)
-            z, pc = D - tops[i], pieces[i]
-            out[j] = layers[i].k0 * (pc["dc"](z) + coef[2 * i] * pc["da"](z)
-                                     + coef[2 * i + 1] * pc["db"](z))
-        return out
+        return evaluate(depth, "dc", "da", "db", lambda i: layers[i].k0)
 
     theta.flux = flux
     theta.interfaces = tops[1:-1]
