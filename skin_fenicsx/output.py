@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -67,8 +68,6 @@ def prepare_run_directory(path: Path, overwrite: bool = False, resume: bool = Fa
                     if child.is_file() or child.is_symlink():
                         child.unlink()
                     else:
-                        import shutil
-
                         shutil.rmtree(child)
             path.mkdir(parents=True, exist_ok=True)
     error = comm.bcast(error, root=0)
