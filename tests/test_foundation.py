@@ -51,9 +51,7 @@ def test_materials_land_on_their_layers(demo_config):
     n = mesh.topology.index_map(3).size_local
     # cell midpoints from the geometry: mean of cell vertex coordinates
     x = mesh.geometry.x
-    dofmap = mesh.geometry.dofmap
-    conn = dofmap.array.reshape(-1, dofmap.offsets[1]) if hasattr(dofmap, "offsets") \
-        else np.asarray(dofmap)
+    conn = compat.adjacency_array(mesh.geometry.dofmap)
     z_mid = x[conn[:n], 2].mean(axis=1)
     depth = cfg.thickness - z_mid
     bounds = np.cumsum([0.0] + [l.thickness for l in cfg.layers])
