@@ -170,6 +170,7 @@ def plot_section(path: Path, out: Path | None = None, summary: dict | None = Non
                 vmax = float(np.nanmax(C))
                 pos = C[C > 0]
                 vmin = max(float(pos.min()) if pos.size else vmax * 1e-6, vmax * 1e-6)
+                vmin = min(vmin, vmax / 10)  # a uniform field still gets a colour scale
                 norm = LogNorm(vmin=vmin, vmax=vmax) if vmax > 0 else None
                 C = np.where(C > 0, C, vmin)
             m = ax.pcolormesh(X, Z, C, shading="flat", cmap=cmap, norm=norm)
