@@ -164,17 +164,16 @@ class NewtonSolver:
         if it == 0:
             self._r0 = r
         s = self.settings
+        done = {k: r[k] <= max(self.atol[k], s.rtol * self._r0[k]) for k in r}
         if it > 0 and self.reuse:
             ksp = snes.getKSP()
             if ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > s.refresh_its:
                 self.refresh_preconditioner()
             if self.lag:  # modified Newton: refresh when a field contracts too slowly
                 prev = self.history[-2]
-                slow = [k for k in r if r[k] > max(self.atol[k], s.rtol * self._r0[k])
-                        and r[k] > s.lag_rate * prev[k]]
-                if slow:
+                if any(not done[k] and r[k] > s.lag_rate * prev[k] for k in r):
                     self.refresh_preconditioner()
-        if all(r[k] <= max(self.atol[k], s.rtol * self._r0[k]) for k in r):
+        if all(done.values()):
             if it == 0:
                 return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
             return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_RELATIVE
