@@ -154,11 +154,15 @@ class FieldWriter:
             fn.x.scatter_forward()
         return {k: v[0] for k, v in self.cell_fields.items()}
 
-    def peaks(self) -> dict:
-        """Global maxima of the cell fields, and the extreme temperatures (°C)."""
+    def peaks(self, cells: dict | None = None) -> dict:
+        """Global maxima of the cell fields, and the extreme temperatures (°C).
+
+        ``cells``: the current :meth:`cell_values`, if the caller has them already.
+        """
         out = {}
         mesh = self.problem.mesh
-        for name, fn in self.cell_values().items():
+        cells = self.cell_values() if cells is None else cells
+        for name, fn in cells.items():
             n = mesh.topology.index_map(mesh.topology.dim).size_local
             arr = fn.x.array[:n]
             op, red = (MPI.MIN, np.min) if name == "J" else (MPI.MAX, np.max)
@@ -172,7 +176,8 @@ class FieldWriter:
             out["max_temperature_C"] = mesh.comm.allreduce(float(arr.max()), op=MPI.MAX) - KELVIN
         return out
 
-    def write(self, t: float) -> None:
+    def write(self, t: float, cells: dict | None = None) -> None:
+        """Append the fields at time t (``cells``: current :meth:`cell_values`, if known)."""
         u = self.problem.displacement()
         if u is not None:
             self.file.write_function(u, t)
@@ -180,7 +185,8 @@ class FieldWriter:
         if T is not None:
             self.T_C.x.array[:] = T.x.array - KELVIN
             self.file.write_function(self.T_C, t)
-        for fn in self.cell_values().values():
+        cells = self.cell_values() if cells is None else cells
+        for fn in cells.values():
             self.file.write_function(fn, t)
 
     def close(self) -> None:

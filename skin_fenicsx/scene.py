@@ -146,7 +146,7 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
     fingerprint = _config_fingerprint(cfg)
     snapshots = {}
     stats = dict(steps=0, newton=0, linear=0, cutbacks=0, assemble=0.0, solve=0.0,
-                 min_J=np.inf)
+                 min_J=None)  # None until a step with mechanics reports one
     t_start, dt_start, step_start = 0.0, cfg.time.dt_initial, 0
     xdmf_name = "fields.xdmf"
     if resume:
@@ -157,7 +157,6 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
         t_start, dt_start, step_start = meta["t"], meta["dt_next"], meta["step"]
         stepper.dt_prev = meta["dt_prev"]
         stats.update(meta["stats"])
-        stats["min_J"] = np.inf if stats["min_J"] is None else stats["min_J"]
         snapshots.update(meta["snapshots"])
         table.rows = [list(r) for r in meta["probe_rows"]]
         xdmf_name = f"fields_from_t{t_start:g}.xdmf"
@@ -178,8 +177,7 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
     def checkpoint(t, step):
         meta = dict(t=t, step=step, dt_next=stepper.dt_next or dt_start,
                     dt_prev=stepper.dt_prev, fingerprint=fingerprint,
-                    stats=stats | {"min_J": None if not np.isfinite(stats["min_J"])
-                                   else stats["min_J"]},
+                    stats=dict(stats),
                     snapshots=snapshots, probe_rows=table.rows)
         save_checkpoint(ckpt_dir, keys, state, meta, comm)
 
@@ -191,16 +189,18 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
         stats["assemble"] += rec.assemble
         stats["solve"] += rec.solve
         if rec.min_J is not None:
-            stats["min_J"] = min(stats["min_J"], rec.min_J)
+            stats["min_J"] = rec.min_J if stats["min_J"] is None else min(stats["min_J"],
+                                                                          rec.min_J)
         sample(rec.t)
         at_snapshot = any(abs(rec.t - s) < 1e-9 for s in fields_at)
         every = cfg.output.xdmf_every
         if at_snapshot or (every and rec.step % every == 0):
-            writer.write(rec.t)
-        if at_snapshot:
-            snapshots[f"{rec.t:g}"] = writer.peaks()
-            if sections is not None:
-                sections.write(outdir, problem, writer.cell_values(), rec.t, cfg.T_core)
+            cells = writer.cell_values()  # ‖σ‖, ‖E‖, J: interpolated once per output
+            writer.write(rec.t, cells)
+            if at_snapshot:
+                snapshots[f"{rec.t:g}"] = writer.peaks(cells)
+                if sections is not None:
+                    sections.write(outdir, problem, cells, rec.t, cfg.T_core)
         n_ck = cfg.output.checkpoint_every
         if n_ck and rec.step % n_ck == 0:
             checkpoint(rec.t, rec.step)
@@ -236,7 +236,6 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
             newton.destroy()
             if status != "completed":
                 checkpoint(*last)
-            stats["min_J"] = None if not np.isfinite(stats["min_J"]) else stats["min_J"]
             summary.update(status=status, message=message, t_final=last[0],
                            wall_time_s=_time.perf_counter() - wall0, steps=stats,
                            snapshots=snapshots, T_core_C=cfg.T_core - KELVIN)
