@@ -32,6 +32,10 @@ physics:
   area_ratio: none      # as the paper computed
 time: {t_end: 50.0, dt_max: 0.5}
 output: {fields_at: [25.0, 50.0]}
-# Solver: MUMPS LU kept across Newton iterations and time steps, corrected by GMRES
-# (relative 1e-6); the fastest stack measured at this resolution (docs/performance.md).
-solver: {linear: mumps, reuse: true, ksp_rtol: 1.0e-6}
+# Solver: the default stack (linear: auto = GMRES on a temperature-then-displacement
+# block Gauss-Seidel with MUMPS factors of each block, kept across Newton iterations and
+# time steps and rebuilt by the cost rule); the fastest measured at this resolution
+# (docs/performance.md).  Newton stops at a per-field residual 1e-7 of the first: two
+# iterations per step instead of three, and after 3 s the state equals that of rtol
+# 1e-10 to 2e-12 mm and 1e-9 K (the third iteration only reached round-off).
+solver: {rtol: 1.0e-7, ksp_rtol: 1.0e-6}

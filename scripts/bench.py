@@ -57,9 +57,14 @@ STACKS = {
     "mumps-reuse-blr": dict(linear="mumps", reuse=True, refresh_its=10, ksp_rtol=1e-6,
                             mumps_blr=1e-5),
     "mumps-mn": dict(linear="mumps", reuse=True, lag_jacobian=True, lag_rate=0.5),
-    "fieldsplit": dict(linear="fieldsplit", reuse=False, ksp_rtol=1e-6, ksp_max_it=100),
+    "fieldsplit": dict(linear="fieldsplit", blocks="amg", reuse=False, ksp_rtol=1e-6,
+                       ksp_max_it=100),
+    # the default of configs/full.yaml: ϑ-then-u block Gauss-Seidel, MUMPS factors of both
+    # blocks kept and rebuilt by the cost rule, Newton at a per-field residual 1e-7
+    "fs-direct": dict(linear="fieldsplit", blocks="direct", reuse=True, refresh="cost",
+                      ksp_rtol=1e-6, rtol=1e-7),
 }
-TUNED = "mumps-reuse"
+TUNED = "fs-direct"
 
 FULL = dict(reference=dict(mesh="P", dt=0.5, stack=TUNED),
             matrix=[(m, dt, s) for m in ("G1", "G2", "G3") for dt in (0.5, 1.0)
@@ -178,6 +183,14 @@ def run_case(out: Path, name: str, tree: dict, key: dict, ranks: int, force: boo
     return result
 
 
+def PAPER_CASES(ranks, window):
+    """(stack, ranks, t_end) of the paper-resolution stage, run back to back."""
+    return [("mumps", ranks, window),         # the straightforward set-up
+            ("mumps-reuse", ranks, window),   # the previous default
+            (TUNED, 1, window),               # the default on one process
+            (TUNED, ranks, 50.0)]             # the default, the whole scene
+
+
 def case_name(mesh, dt, stack, ranks, t_end=50.0):
     w = "" if t_end == 50.0 else f"_to{t_end:g}"
     return f"{mesh}_dt{dt:g}_{stack}_n{ranks}{w}"
@@ -238,6 +251,73 @@ def _rows(out: Path, plan: dict, ranks: int):
     return ref_key, ref_name, ref, rows
 
 
+def _window(result, window):
+    """``result`` restricted to its steps ending at t <= window (for per-step costs)."""
+    recs = [r for r in result.get("records") or [] if r["t"] <= window + 1e-9]
+    return dict(result, records=recs)
+
+
+def paper_section(out: Path, ranks: int, window: float) -> list:
+    """Table and ratios of the paper-resolution runs (stage ``paper``)."""
+    import numpy as np
+
+    runs = {}
+    for stack, n, t_end in PAPER_CASES(ranks, window):
+        name = case_name("P", 0.5, stack, n, t_end)
+        f = out / name / "result.json"
+        if f.is_file():
+            runs[(stack, n, t_end)] = (name, json.loads(f.read_text()))
+    if not runs:
+        return []
+    labels = {"mumps": "MUMPS, fresh LU every Newton iteration, Newton rtol 1e-8",
+              "mumps-reuse": "coupled MUMPS LU kept, GMRES, refresh after 10 iterations",
+              TUNED: f"`{TUNED}` (the default)"}
+    lines = ["", "## Paper resolution (mesh P, 92,500 dofs, Δt = 0.5 s)", "",
+             f"Rows run back to back by `--stage paper`, in one invocation.  Per-step "
+             f"costs over the first {window:g} s (the whole scene's run restricted to those "
+             "steps for its row), so every row carries its first factorisation.", "",
+             "| set-up | ranks | run to | steps in window | Newton/step | linear/step | "
+             "factorisations | s/step | assemble s | solve s | max rss/rank MB | wall s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    per = {}
+    for (stack, n, t_end), (name, r) in runs.items():
+        ps = per_step(_window(r, window))
+        per[(stack, n)] = ps["step_wall"]
+        lines.append(f"| {labels[stack]} | {n} | {t_end:g} s | {ps['steps']} | "
+                     f"{ps['newton']:.2f} | {ps['linear']:.1f} | {r.get('pc_setups', '?')} | "
+                     f"{ps['step_wall']:.2f} | {ps['assemble']:.1f} | {ps['solve']:.1f} | "
+                     f"{max(r.get('peak_rss_mb') or [0]):.0f} | {r['wall_s']:.0f} |")
+    full = runs.get((TUNED, ranks, 50.0))
+    if full:
+        name, r = full
+        ps = per_step(r)
+        lines += ["", f"**Whole scene, 0-50 s, `{TUNED}` on {ranks} ranks: "
+                  f"{r['wall_s']:.0f} s wall ({r['wall_s'] / 60:.1f} min; target 10 min)**, "
+                  f"status {r['status']}, {ps['steps']} steps, {ps['newton']:.2f} Newton and "
+                  f"{ps['linear']:.1f} GMRES iterations per step, {r.get('pc_setups', '?')} "
+                  f"factorisations, {r.get('retries', 0)} retries, assembly "
+                  f"{ps['assemble']:.0f} s and solves {ps['solve']:.0f} s of "
+                  f"{r.get('stepping_s', 0):.0f} s of stepping."]
+    if ("mumps", ranks) in per and (TUNED, ranks) in per:
+        lines.append(f"\nNaive / tuned time per step (first {window:g} s, {ranks} ranks): "
+                     f"**{per[('mumps', ranks)] / per[(TUNED, ranks)]:.1f}×**.")
+    if ("mumps-reuse", ranks) in per and (TUNED, ranks) in per:
+        lines.append(f"Previous default / tuned: "
+                     f"**{per[('mumps-reuse', ranks)] / per[(TUNED, ranks)]:.1f}×**.")
+    if (TUNED, 1) in per and (TUNED, ranks) in per:
+        lines.append(f"Speedup of {ranks} ranks over 1 (tuned, same window): "
+                     f"**{per[(TUNED, 1)] / per[(TUNED, ranks)]:.2f}×**.")
+    naive = runs.get(("mumps", ranks, window))
+    if naive and full:  # same answer: probe curves at the common times
+        a, b = probes(out / naive[0] / "run"), probes(out / full[0] / "run")
+        if a is not None and b is not None:
+            ia, ib = np.nonzero(np.isclose(a[:, 0][:, None], b[:, 0][None, :], atol=1e-9))
+            d = float(np.max(np.abs(a[ia, 1:] - b[ib, 1:])))
+            lines.append(f"Same answer: over the first {window:g} s the probe curves of "
+                         f"`{TUNED}` and of fresh LU differ by at most {d:.1e} K.")
+    return lines
+
+
 def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
     import matplotlib
 
@@ -286,43 +366,7 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
                 f"{'' if es is None else f'{100 * es:.2f} %'} |")
     out = base / "full"
 
-    # paper resolution: naive vs tuned, 2 ranks vs 1
-    pr = {}
-    for tag, stack, n in (("naive", "mumps", ranks), ("tuned", TUNED, ranks), ("tuned1", TUNED, 1),
-                          ("blr", "mumps-reuse-blr", ranks)):
-        f = out / case_name("P", 0.5, stack, n, window) / "result.json"
-        if f.is_file():
-            pr[tag] = json.loads(f.read_text())
-    if pr:
-        lines += ["", f"## Paper resolution (mesh P, Δt = 0.5 s), first {window:g} s", "",
-                  "Rows run back to back by `--stage paper` (here the first three in one "
-                  "invocation, the BLR row in a second one); per-step costs over the same "
-                  "window.  The last column is the mean cost per step × 100 steps, an "
-                  "extrapolation (later steps of stage I are stiffer; with kept factors the "
-                  "first step carries the factorisation, later refreshes are not in the "
-                  "window).", "",
-                  "| set-up | ranks | steps | Newton/step | linear/step | factorisations | "
-                  "s/step | s/step after the first | assemble s | solve s | max rss/rank MB | "
-                  "100 steps (extrapolated) |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for tag, r in pr.items():
-            ps = per_step(r)
-            rest = r["records"][1:] or r["records"]
-            later = sum(x["wall"] for x in rest) / max(1, len(rest))
-            label = {"naive": "MUMPS, fresh LU each Newton iteration", "tuned": f"`{TUNED}`",
-                     "tuned1": f"`{TUNED}`", "blr": "`mumps-reuse-blr` (BLR 1e-5)"}[tag]
-            lines.append(f"| {label} | {r['ranks']} | {ps['steps']} | {ps['newton']:.2f} | "
-                         f"{ps['linear']:.1f} | {r.get('pc_setups', '?')} | "
-                         f"{ps['step_wall']:.2f} | {later:.2f} | "
-                         f"{ps['assemble']:.1f} | {ps['solve']:.1f} | "
-                         f"{max(r.get('peak_rss_mb') or [0]):.0f} | "
-                         f"{100 * ps['step_wall'] / 60:.1f} min |")
-        if "naive" in pr and "tuned" in pr:
-            ratio = per_step(pr["naive"])["step_wall"] / per_step(pr["tuned"])["step_wall"]
-            lines.append(f"\nNaive / tuned time per step: **{ratio:.1f}×**.")
-        if "tuned" in pr and "tuned1" in pr:
-            sp = per_step(pr["tuned1"])["step_wall"] / per_step(pr["tuned"])["step_wall"]
-            lines.append(f"Speedup of {ranks} ranks over 1 (tuned): **{sp:.2f}×**.")
+    lines += paper_section(out, ranks, window)
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     marks = {"mumps": "o", "mumps-reuse": "s", "mumps-reuse-ew": "^", "mumps-mn": "D",
@@ -466,11 +510,10 @@ def main(argv=None) -> int:
             run_case(out, case_name(mesh, dt, stack, a.ranks), case_tree(mesh, dt, stack),
                      dict(mesh=mesh, dt=dt, stack=stack), a.ranks, a.force)
     if "paper" in a.stage and not a.quick:
-        for stack, n in (("mumps", a.ranks), (TUNED, a.ranks), (TUNED, 1),
-                         ("mumps-reuse-blr", a.ranks)):
-            run_case(out, case_name("P", 0.5, stack, n, a.window),
-                     case_tree("P", 0.5, stack, t_end=a.window),
-                     dict(mesh="P", dt=0.5, stack=stack, t_end=a.window), n, a.force)
+        for stack, n, t_end in PAPER_CASES(a.ranks, a.window):
+            run_case(out, case_name("P", 0.5, stack, n, t_end),
+                     case_tree("P", 0.5, stack, t_end=t_end),
+                     dict(mesh="P", dt=0.5, stack=stack, t_end=t_end), n, a.force)
     if "report" in a.stage:
         report(a.out, a.ranks, a.window, a.doc, a.doc.with_suffix(".png"))
     return 0

@@ -148,7 +148,10 @@ class TimeSpec:
 @dataclass(frozen=True)
 class SolverSpec:
     """Newton and linear solver settings (stacks: see skin_fenicsx/linsolve.py)."""
-    linear: str = "mumps"  # "mumps" or "fieldsplit"
+    # "mumps" or "fieldsplit"; a config file's default is "auto", resolved when it is read:
+    # fieldsplit (direct blocks) for coupled u-ϑ problems, mumps otherwise (see
+    # docs/performance.md: the fastest stack at the paper's resolution)
+    linear: str = "mumps"
     quadrature_degree: int = 2
     rtol: float = 1e-8  # Newton: per field, relative to the first residual
     atol_u: float = 1e-8  # N
@@ -160,6 +163,13 @@ class SolverSpec:
     # keep LU factors / AMG set-up across Newton iterations and steps (the default: the
     # fastest stack measured at the paper's resolution, see docs/performance.md)
     reuse: bool = True
+    # when to rebuild the kept preconditioner: "cost" (a linear solve took longer than the
+    # mean cost per solve since the last rebuild, that rebuild included) or "its" (a solve
+    # needed more than refresh_its iterations)
+    refresh: str = "cost"
+    # fieldsplit stack: "amg" (GAMG on u, BoomerAMG on ϑ) or "direct" (MUMPS on each
+    # block: LDLᵀ of the symmetric u block, LU of the ϑ block; ϑ first)
+    blocks: str = "direct"
     refresh_its: int = 10  # rebuild the kept preconditioner after a solve needing more
     lag_jacobian: bool = False  # with reuse: keep the Jacobian too (modified Newton)
     lag_rate: float = 0.5  # ... refreshed when a residual falls by less than this factor
@@ -462,8 +472,8 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
     r = _Reader(source, "solver", top.data.get("solver"))
     d = SolverSpec()
     solver = SolverSpec(
-        linear=r.get("linear", str, d.linear, check=lambda v: v in ("mumps", "fieldsplit"),
-                     why="must be 'mumps' or 'fieldsplit'"),
+        linear=r.get("linear", str, "auto", check=lambda v: v in ("auto", "mumps", "fieldsplit"),
+                     why="must be 'auto', 'mumps' or 'fieldsplit'"),
         quadrature_degree=r.get("quadrature_degree", int, d.quadrature_degree,
                                 check=lambda v: 1 <= v <= 8, why="must lie in 1..8"),
         rtol=r.get("rtol", float, d.rtol, **pos),
@@ -476,7 +486,11 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
         ksp_rtol=r.get("ksp_rtol", float, d.ksp_rtol, **pos),
         monitor=r.get("monitor", bool, d.monitor),
         reuse=r.get("reuse", bool, d.reuse),
+        refresh=r.get("refresh", str, d.refresh, check=lambda v: v in ("cost", "its"),
+                      why="must be one of cost, its"),
         refresh_its=r.get("refresh_its", int, d.refresh_its, **pos),
+        blocks=r.get("blocks", str, d.blocks, check=lambda v: v in ("amg", "direct"),
+                     why="must be one of amg, direct"),
         lag_jacobian=r.get("lag_jacobian", bool, d.lag_jacobian),
         lag_rate=r.get("lag_rate", float, d.lag_rate, check=lambda v: 0 < v < 1,
                        why="must lie in (0, 1)"),
@@ -488,6 +502,10 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
         mumps_blr=r.get("mumps_blr", float, d.mumps_blr, check=lambda v: 0 <= v < 1,
                         why="must lie in [0, 1)"),
     )
+    if solver.linear == "auto":  # u-ϑ fieldsplit with direct blocks, where it applies
+        two_fields = phys.mechanics and phys.temperature and phys.volumetric != "fbar"
+        plain = solver.mumps_blr == 0 and not solver.lag_jacobian
+        solver = replace(solver, linear="fieldsplit" if two_fields and plain else "mumps")
     if solver.mumps_blr > 0 and not solver.reuse:
         r.fail("solver.mumps_blr", solver.mumps_blr,
                "approximate (BLR) factors need solver.reuse: true, whose GMRES corrects them")

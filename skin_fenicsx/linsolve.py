@@ -15,11 +15,18 @@ Stacks (``solver.linear`` in a config):
   Jacobian is not even reassembled between refreshes (modified Newton): each iteration
   is one residual and one pair of triangular solves with the kept factors (``preonly``),
   refreshed when a field's residual falls by less than ``solver.lag_rate`` per iteration.
-* ``fieldsplit``: GMRES on a multiplicative fieldsplit of displacement and temperature,
-  GAMG (with the six rigid-body modes as near-nullspace) on the displacement block and
-  hypre BoomerAMG on the temperature block.  The system is scaled symmetrically by its
+* ``fieldsplit``: GMRES on a multiplicative (block Gauss-Seidel) fieldsplit of
+  displacement and temperature.  ``solver.blocks: direct`` (the default, and what
+  ``linear: auto`` picks for the coupled scenes) factorises each block by MUMPS: LDLᵀ of
+  the symmetric displacement block, LU of the temperature block, temperature first.  The
+  two factors hold about a third of the entries of the coupled LU and a block solve
+  about 60 % of a coupled triangular solve, for one or two more GMRES iterations; with
+  ``solver.reuse`` they are kept like the coupled factors.  ``solver.blocks: amg`` puts
+  GAMG (the six rigid-body modes as near-nullspace) on the displacement block and hypre
+  BoomerAMG on the temperature block, with the system scaled symmetrically by its
   diagonal (``ksp_diagonal_scale``), because mechanical rows (N, stiffness contrast 2e5
-  between layers) and thermal rows differ by orders of magnitude.
+  between layers) and thermal rows differ by orders of magnitude; it converges only
+  where the layers are not that different (docs/performance.md).
 
 ``solver.ew`` switches on Eisenstat–Walker forcing terms for the Krylov stacks.  The
 Newton convergence test (per field, in solver.py) is not changed by any stack: every
@@ -99,8 +106,9 @@ def configure(snes: PETSc.SNES, spec, prefix: str, space=None, blocks=None,
         if space is None or blocks is None:
             raise ValueError("the fieldsplit stack needs the function space and field blocks")
         _krylov(opts, p, spec)
-        opts[p + "ksp_diagonal_scale"] = True
-        opts[p + "ksp_diagonal_scale_fix"] = True
+        if spec.blocks == "amg":  # not with kept factors: scaling P in place would
+            opts[p + "ksp_diagonal_scale"] = True  # change it and force a refactorisation
+            opts[p + "ksp_diagonal_scale_fix"] = True
         keep += _fieldsplit(snes, opts, p, spec, space, blocks, A)
     else:
         raise ValueError(f"solver.linear = {spec.linear!r} is not one of {STACKS}")
@@ -143,7 +151,9 @@ def _fieldsplit(snes, opts, p, spec, space, blocks, A):
         keep.append(ns)
     if len(sets) == 1:  # one field only: its own preconditioner on the whole matrix
         (name,) = sets
-        if name == "u":
+        if spec.blocks == "direct":
+            _direct_block(opts, p, "lu")
+        elif name == "u":
             _gamg(opts, p)
             A.setNearNullSpace(ns)
         else:
@@ -151,13 +161,28 @@ def _fieldsplit(snes, opts, p, spec, space, blocks, A):
         return keep
     opts[p + "pc_type"] = "fieldsplit"
     opts[p + "pc_fieldsplit_type"] = "multiplicative"
-    _gamg(opts, p + "fieldsplit_u_")
-    _hypre(opts, p + "fieldsplit_T_")
     pc = snes.getKSP().getPC()
     pc.setType("fieldsplit")
+    if spec.blocks == "direct":
+        # Temperature first: block Gauss-Seidel then neglects only the weak effect of u
+        # on the heat equation (thermoelastic heating, pull-back of the conductivity),
+        # not the strong thermal expansion in the momentum balance.
+        _direct_block(opts, p + "fieldsplit_T_", "lu")
+        _direct_block(opts, p + "fieldsplit_u_", "cholesky")  # symmetric u block: LDLᵀ
+        pc.setFieldSplitIS(("T", sets["T"]), ("u", sets["u"]))
+        return keep
+    _gamg(opts, p + "fieldsplit_u_")
+    _hypre(opts, p + "fieldsplit_T_")
     sets["u"].compose("nearnullspace", ns)  # PCFieldSplit hands it to the u block
     pc.setFieldSplitIS(("u", sets["u"]), ("T", sets["T"]))
     return keep
+
+
+def _direct_block(opts, q, factor):
+    opts[q + "ksp_type"] = "preonly"
+    opts[q + "pc_type"] = factor
+    opts[q + "pc_factor_mat_solver_type"] = "mumps"
+    opts[q + "mat_mumps_icntl_14"] = 80
 
 
 def field_index_sets(space, blocks) -> dict:

@@ -88,6 +88,8 @@ class NewtonSolver:
         self.snes.setConvergenceTest(self._converged)
         self._timers = [0.0, 0.0]
         self._pc_setups = 0
+        self._cycle = [0.0, 0]  # cost rule: solve time and solves since the last rebuild
+        self._stamp()
 
     def _configure(self):
         s = self.settings
@@ -145,6 +147,32 @@ class NewtonSolver:
                 A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
             self._pc_setups += 1
             self._fresh = False
+            self._cycle = [0.0, 0]
+
+    def _refresh_due(self, its: int) -> bool:
+        """Whether the kept preconditioner should be rebuilt after the last linear solve.
+
+        ``refresh: its``: the solve needed more than ``refresh_its`` iterations.
+        ``refresh: cost``: the solve (measured wall time, assembly excluded, slowest rank)
+        took longer than the mean cost per solve of the current cycle, i.e. the last
+        rebuild plus all solves since, divided by their number.  Rebuilding when the
+        marginal cost of a stale solve exceeds the running mean minimises the mean cost
+        per solve when the iterations grow as the factors age (the renewal rule), and it
+        adapts itself to the measured cost of a factorisation against a triangular solve.
+        """
+        s = self.settings
+        if s.refresh == "its":
+            return its > s.refresh_its
+        now = _time.perf_counter()
+        t_solve = (now - self._mark) - (self._timers[0] - self._mark_asm)
+        t_solve = self.comm.allreduce(t_solve, op=MPI.MAX)  # one decision on every rank
+        self._cycle[0] += max(t_solve, 0.0)
+        self._cycle[1] += 1
+        return self._cycle[1] > 1 and t_solve > self._cycle[0] / self._cycle[1]
+
+    def _stamp(self):
+        """Start of a Newton iteration's work (for the cost rule of the refresh)."""
+        self._mark, self._mark_asm = _time.perf_counter(), self._timers[0]
 
     def refresh_preconditioner(self):
         """Rebuild the preconditioner at the next Jacobian evaluation (reuse mode)."""
@@ -156,6 +184,12 @@ class NewtonSolver:
         return {k: math.sqrt(self.comm.allreduce(v, op=MPI.SUM)) for k, v in local.items()}
 
     def _converged(self, snes, it, norms):
+        try:
+            return self._test(snes, it, norms)
+        finally:
+            self._stamp()
+
+    def _test(self, snes, it, norms):
         _, _, fnorm = norms
         if not math.isfinite(fnorm):
             return PETSc.SNES.ConvergedReason.DIVERGED_FNORM_NAN
@@ -167,7 +201,7 @@ class NewtonSolver:
         done = {k: r[k] <= max(self.atol[k], s.rtol * self._r0[k]) for k in r}
         if it > 0 and self.reuse:
             ksp = snes.getKSP()
-            if ksp.getConvergedReason() < 0 or ksp.getIterationNumber() > s.refresh_its:
+            if ksp.getConvergedReason() < 0 or self._refresh_due(ksp.getIterationNumber()):
                 self.refresh_preconditioner()
             if self.lag:  # modified Newton: refresh when a field contracts too slowly
                 prev = self.history[-2]

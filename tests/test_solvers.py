@@ -30,6 +30,9 @@ STACKS = {
     "mumps-reuse-ew": dict(reuse=True, ew=True),
     "mumps-reuse-blr": dict(reuse=True, mumps_blr=1e-6),
     "mumps-modified-newton": dict(reuse=True, lag_jacobian=True),
+    "mumps-reuse-its-rule": dict(reuse=True, refresh="its", refresh_its=10),
+    "fieldsplit-direct": dict(linear="fieldsplit", blocks="direct", reuse=False),
+    "fieldsplit-direct-reuse": dict(linear="fieldsplit", blocks="direct", reuse=True),
 }
 
 
@@ -105,19 +108,78 @@ def test_fieldsplit_matches_mumps_where_amg_converges(coarse):
     cfg, _ = coarse
     cfg = replace(cfg, layers=tuple(replace(layer, E=10.2) for layer in cfg.layers))
     u_ref, T_ref, _ = _solve(cfg)
-    u, T, totals = _solve(_with_solver(cfg, linear="fieldsplit", reuse=False, ksp_rtol=1e-6))
+    u, T, totals = _solve(_with_solver(cfg, linear="fieldsplit", blocks="amg", reuse=False,
+                                       ksp_rtol=1e-6))
     assert totals["linear"] > totals["newton"]  # a Krylov method really ran
     assert np.max(np.abs(u - u_ref)) <= REL_U * np.max(np.abs(u_ref))
     assert np.max(np.abs(T - T_ref)) <= ABS_T
+
+
+def _block_factors(newton):
+    """The MUMPS factor matrices of the fieldsplit blocks of ``newton``'s KSP."""
+    pc = newton.snes.getKSP().getPC()
+    return [sub.getPC().getFactorMatrix() for sub in pc.getFieldSplitSubKSP()]
+
+
+def test_fieldsplit_direct_keeps_its_block_factors(coarse):
+    """With reuse, the block factors survive Newton iterations and time steps.
+
+    Nothing may touch the preconditioning matrix between refreshes (a diagonal scaling
+    of the system in place did, and refactorised both blocks at every linear solve);
+    the factor matrices' PETSc states must not change over four steps, while GMRES
+    needs more iterations on the aging factors than on fresh ones.
+    """
+    cfg, _ = coarse
+    cfg = _with_solver(cfg, linear="fieldsplit", blocks="direct", reuse=True,
+                       refresh="its", refresh_its=1000)
+    problem = build_problem(cfg, MPI.COMM_WORLD)
+    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
+                          problem.field_blocks(), cfg.solver)
+    stepper = TimeStepper(problem, newton, cfg.time, check_J=True)
+    records = []
+    stepper.run(0.0, cfg.time.dt_initial, on_step=records.append)
+    assert len(records) >= 2
+    factors = _block_factors(newton)
+    assert len(factors) == 2
+    states = [F.stateGet() for F in factors]
+    problem.set_time(records[-1].t + cfg.time.dt_max, cfg.time.dt_max)
+    res = newton.solve()
+    assert res.converged and res.pc_setups == 0
+    assert [F.stateGet() for F in _block_factors(newton)] == states
+    # the first step's solves ran on fresh factors, the last on the oldest ones
+    assert res.linear_iterations / res.iterations > records[0].linear / records[0].newton
+    newton.destroy()
+
+
+def test_cost_rule_refreshes_and_bounds_the_cost(coarse):
+    """The cost rule rebuilds the kept factors now and then, but not at every solve."""
+    cfg, _ = coarse
+    cfg = _with_solver(cfg, reuse=True, refresh="cost")
+    cfg = replace(cfg, time=replace(cfg.time, t_end=4.0))
+    _, _, totals = _solve(cfg)
+    assert 1 < totals["setups"] < totals["newton"] / 2, totals
+
+
+def test_auto_picks_the_block_stack_for_coupled_scenes():
+    coupled = config_from_dict({}, source="x.yaml").solver
+    assert (coupled.linear, coupled.blocks) == ("fieldsplit", "direct")
+    fbar = config_from_dict({"physics": {"volumetric": "fbar"}}, source="x.yaml").solver
+    assert fbar.linear == "mumps"
+    heat = config_from_dict({"physics": {"mechanics": False}}, source="x.yaml").solver
+    assert heat.linear == "mumps"
+    assert config_from_dict({"solver": {"linear": "mumps"}}, source="x.yaml").solver.linear \
+        == "mumps"
 
 
 @pytest.mark.serial
 @pytest.mark.parametrize("solver, key", [
     (dict(linear="gamg"), "solver.linear"),
     (dict(reuse=False, mumps_blr=1e-6), "solver.mumps_blr"),
-    (dict(reuse=False, ew=True), "solver.ew"),
+    (dict(linear="mumps", reuse=False, ew=True), "solver.ew"),
     (dict(mumps_ordering="nested"), "solver.mumps_ordering"),
     (dict(refresh_its=0), "solver.refresh_its"),
+    (dict(refresh="sometimes"), "solver.refresh"),
+    (dict(linear="fieldsplit", blocks="ilu"), "solver.blocks"),
     (dict(reuse=False, lag_jacobian=True), "solver.lag_jacobian"),
     (dict(lag_jacobian=True, ew=True), "solver.lag_jacobian"),
     (dict(reuse=True, lag_rate=1.5), "solver.lag_rate"),
