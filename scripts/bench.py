@@ -326,9 +326,12 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
 
     lines = ["# Performance: speed against error", "",
              "Written by `scripts/bench.py` from the runs stored under "
-             f"`{base.name}/`; do not edit by hand.  Machine: 2 cores shared with other work "
-             "(load average about 6 during these runs), so times are comparable only within "
-             "one invocation of the benchmark, as ratios.", "",
+             f"`{base.name}/`; do not edit by hand.  Machine: 2 cores.  The `quick` plan ran "
+             "under a load average of about 6 (first session), the paper-resolution stage "
+             "on an otherwise idle machine (second session): compare times as ratios within "
+             "one table.  Linear-solver details at the paper resolution: "
+             "[performance_linear.md](performance_linear.md) (`scripts/bench_linear.py`).",
+             "",
              "Errors: the largest |Δϑ| between a case's probe curves (line A-B, four layer "
              "centres) and the reference curves at the times both have; and the relative "
              "error of the "
@@ -396,7 +399,8 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
     lines += ["", f"![work-precision]({png.name})", "", NOTES.strip(), "",
               "## Reproduce", "",
               "    scripts/bench.py --quick                  # coarse subset, minutes",
-              "    scripts/bench.py --stage paper --window 1 # paper resolution, first 1 s",
+              "    scripts/bench.py --stage paper report --window 2  # paper resolution (~11 min)",
+              "    mpirun -n 2 .venv/bin/python scripts/bench_linear.py  # one Jacobian, both stacks",
               "    scripts/bench.py                          # everything (hours on 2 cores)",
               "    scripts/bench.py --stage report           # tables and plot from stored runs",
               ""]
@@ -406,42 +410,69 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
 
 
 NOTES = """
-## Status against the targets (runs stored on 13 Dec 2026, load average about 6)
+## What made the paper's scene fast (13 Dec 2026, second session, idle machine)
 
-* Paper resolution, 2 ranks: the tuned default (`mumps-reuse`) takes about 44 s per step
-  once the factors are kept (64 s averaged over the first 1 s, which includes the one
-  factorisation), against 197-204 s per step for fresh LU in the same invocation: 3.1x
-  over the window, 4.6x per step with kept factors.  Whole scene by extrapolation:
-  100 x 44 s plus about 20 refreshes (the G2 run refreshed 19 times in 100 steps) at
-  about 45 s each, i.e. roughly 90 min on 2 ranks; 1 rank: 26 s per later step, roughly
-  60 min.  **The 10-minute target is not met** at 92,500 dofs on this shared machine:
-  about 20 triangular-solve pairs per step remain (0.9 s each on 1 rank, 1.9 s on 2 ranks
-  when the cores are oversubscribed), and no iterative stack converged on these layers.
-* 2 ranks over 1: 0.98x over the window (MUMPS's parallel factor and solve gain nothing
-  while other jobs hold the two cores); 1.7x slower than 1 rank in the steps after the
-  first.
-* BLR factors (`mumps_blr: 1e-5`) were slower here: 29 GMRES iterations in the first
-  step instead of 12, three refreshes instead of one.
-* Meshes: G1 (6,000 dofs) is 0.9 K and 34 % (peak ‖σ‖) away from the finer reference, so
-  it is too coarse; Δt = 1 s adds about 2 K more.  The scene at G2 (14,196 dofs) ran 0-50 s
-  in 586 s on 2 ranks, i.e. under 10 minutes; whether G2 itself is within 0.1 K / 2 % of a
-  fine solution needs the finer reference of the `full` plan.
-* Same answer: on G1 over 0-50 s the probe curves of `mumps-reuse` equal those of fresh
-  LU to 1e-9 K.  `mumps-reuse-ew` and `mumps-mn` failed Newton (15 iterations) in the step
-  after the drop of the patch temperature at 25 s; the stepper halved Δt there, and on
-  that other time grid the curves move by up to 2.9 K just after 25 s (time-discretisation
-  error of the jump; each step's solution still passes the same Newton test).  Modified
-  Newton also refactorised in 92 of 103 steps; it was the fastest on G1 (53 s, load had
-  dropped by then) but at 92,500 dofs a factorisation per step costs more than the kept
-  factors' GMRES iterations.
-* The straightforward set-up in the issue (one process, 150 s per step) is consistent with
-  the 197 s per step measured here for fresh LU under load.
+The first session measured the coupled MUMPS stack on a machine with load average about
+6 (44 s per step).  On an idle machine the same stack took about 6 s per step between
+refreshes and 12-17 s with one, about 15 minutes for the scene.  Three changes, each
+measured on the paper mesh on 2 ranks, brought it to the figure above:
+
+* **Newton tolerance of the scene** (`configs/full.yaml`: `rtol: 1.0e-7`).  With the
+  per-field relative test at 1e-8, every step took 3 Newton iterations, and the third
+  only took the residual from about 1e-7 N to the round-off floor near 1e-10 N.  After
+  3 s the state with rtol 1e-7 (2 iterations per step) equals the state with rtol 1e-10
+  to 1.7e-12 mm and 1.0e-9 K.  The library default stays 1e-8.
+* **Block factors instead of the coupled LU** (`solver.linear: auto`, which picks
+  `fieldsplit` with `blocks: direct` for the coupled scenes).  GMRES on a block
+  Gauss-Seidel preconditioner, temperature first, with MUMPS factors of each block: LU
+  of the ϑ block and LDLᵀ of the symmetric u block.  Together they hold 8.4e7 entries
+  against 2.4e8 for the coupled LU, factorise in 7.3 s against 15.8 s, and one
+  application costs 0.11 s against 0.22 s for a coupled triangular solve (2 ranks,
+  [performance_linear.md](performance_linear.md)).  A fresh pair needs 3 GMRES
+  iterations at relative 1e-6 where the coupled LU needs 1.
+  Aged factors lose accuracy through the displacement block only: with the u block
+  of 4 steps back and a fresh ϑ block GMRES needs 12 iterations, with a fresh u block
+  and the ϑ block of 4 steps back 3, as with both fresh.
+* **Cost rule for rebuilding kept factors** (`solver.refresh: cost`, the default).  A
+  rebuild follows a linear solve that took longer than the mean cost per solve since the
+  last rebuild (the rebuild included).  With GMRES iterations growing by about one per
+  Newton iteration as the factors age, this settles on a rebuild every few steps
+  without a machine-specific iteration limit.
+
+Found on the way: the fieldsplit stack scaled the system by its diagonal in place
+(`ksp_diagonal_scale`), which changes the preconditioning matrix and so forced a fresh
+factorisation at every linear solve, invisibly (11-13 s per step instead of 3-4 s).
+With direct blocks it is off; `tests/test_solvers.py` checks that the block factors'
+PETSc states do not change over Newton iterations and steps.
+
+The tolerance comparison, the aging of the blocks and the trials below were one-off
+exploratory runs (their scripts are not kept); the tables above are reproducible.
+
+Tried and dropped (paper mesh, 2 ranks, first 10 s):
+
+* extrapolating the factorised matrix (1.5 J_now − 0.5 J_previous rebuild), to centre
+  the aging of the factors: more GMRES iterations than factors of J_now (153 s against
+  142 s for 10 s of the scene);
+* GCR recycling the last 20 search directions across Newton systems: 11-14 iterations
+  per first Newton solve of a step where GMRES needed 7-9; the recycled space, dominated
+  by the mechanical rows, did not help the thermal ones;
+* other MUMPS orderings: METIS and SCOTCH requests fall back to PORD in Debian's MUMPS
+  (INFOG(7) = 4), AMD fills 3.7e8 entries (47 s factorisation); the parallel orderings
+  are not built.  SuperLU_dist (METIS) factorised in 20 s, UMFPACK ran out of memory.
+* BLR factors at 1e-4 (ICNTL(35) = 2) factorise in 11 s but need 25 GMRES iterations.
+
+Meshes: G1 (6,000 dofs) is 0.9 K and 34 % (peak ‖σ‖) away from G2, so it is too coarse;
+Δt = 1 s adds about 2 K more (plan `quick`, first session).  Whether G2 (14,196 dofs,
+586 s on 2 ranks with the first session's stack) is within 0.1 K / 2 % of the paper
+resolution needs the `full` plan's matrix against the paper-resolution reference,
+which was not run again.
 
 ## Stacks and what they do here
 
 * `mumps`: `preonly` + MUMPS LU, a fresh factorisation every Newton iteration (the
   straightforward set-up; `solver.mumps_ordering` picks the MUMPS ordering).
-* `mumps-reuse` (`solver: {reuse: true, ksp_rtol: 1.0e-6}`): the Jacobian is assembled
+* `fs-direct` (the default for coupled scenes, see above).
+* `mumps-reuse` (`solver: {linear: mumps, reuse: true, refresh: its}`): the Jacobian is assembled
   every Newton iteration, but the MUMPS factors are kept across Newton iterations and
   time steps; right-preconditioned GMRES (true residual, relative 1e-6) corrects the
   stale factors, which are rebuilt after a solve needing more than `refresh_its` (10)
@@ -450,11 +481,11 @@ NOTES = """
 * `mumps-reuse-ew`: the same with Eisenstat-Walker forcing terms.
 * `mumps-mn` (`lag_jacobian: true`): modified Newton, neither Jacobian nor factors
   updated until a field's residual falls by less than `lag_rate` per iteration.
-* `fieldsplit`: GMRES on a multiplicative fieldsplit (u | ϑ), GAMG with the six
-  rigid-body modes on u, BoomerAMG on ϑ, symmetric diagonal scaling of the system.
+* `fieldsplit` (`blocks: amg`): GMRES on a multiplicative fieldsplit (u | ϑ), GAMG with
+  the six rigid-body modes on u, BoomerAMG on ϑ, symmetric diagonal scaling of the system.
 
-Every stack is held to the same per-field Newton test (relative 1e-8 per field), so all
-give the same discrete solution; `tests/test_solvers.py` checks this against fresh-LU
+Every stack is held to the same per-field Newton test (relative 1e-8 per field in the
+tests), so all give the same discrete solution; `tests/test_solvers.py` checks this against fresh-LU
 MUMPS (|Δu| <= 1e-6 max|u|, |Δϑ| <= 1e-6 K), serially and on 2 ranks.
 
 Observed while tuning on the 6000-dof demo mesh (G1), single process:
@@ -478,8 +509,8 @@ Observed while tuning on the 6000-dof demo mesh (G1), single process:
   GMRES/ILU(0) broke down.  With one stiffness (E = 10.2 N/mm² in all layers) the same
   fieldsplit converges (about 65 iterations per Newton step at relative 1e-6) and matches
   MUMPS (tested).  AMG for a
-  thin stiff layer on a soft substrate needs more than rigid-body modes; the direct
-  stack with reuse is the default.
+  thin stiff layer on a soft substrate needs more than rigid-body modes; direct blocks
+  with reuse are the default.
 """
 
 
