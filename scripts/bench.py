@@ -52,6 +52,8 @@ MESHES = {
 #: Solver stacks (the `solver:` section of a config).
 STACKS = {
     "mumps": dict(linear="mumps", reuse=False),  # fresh LU every Newton iteration (naive)
+    # kept coupled LU; the refresh rule is the default one (the cost rule since the second
+    # session; the stored `quick` rows of the first session ran "after 10 iterations")
     "mumps-reuse": dict(linear="mumps", reuse=True, refresh_its=10, ksp_rtol=1e-6),
     "mumps-reuse-ew": dict(linear="mumps", reuse=True, refresh_its=10, ew=True),
     "mumps-reuse-blr": dict(linear="mumps", reuse=True, refresh_its=10, ksp_rtol=1e-6,
@@ -67,12 +69,10 @@ STACKS = {
 TUNED = "fs-direct"
 
 FULL = dict(reference=dict(mesh="P", dt=0.5, stack=TUNED),
-            matrix=[(m, dt, s) for m in ("G1", "G2", "G3") for dt in (0.5, 1.0)
-                    for s in ("mumps", TUNED)]
-            + [("G1", 0.25, TUNED), ("G1", 0.5, "mumps-reuse-ew"), ("G1", 0.5, "mumps-mn")]
-            + [("G1", 0.5, "fieldsplit")])
-QUICK = dict(reference=dict(mesh="G2", dt=0.5, stack=TUNED),
-             matrix=[("G1", 0.5, "mumps"), ("G1", 0.5, TUNED), ("G1", 1.0, TUNED),
+            matrix=[(m, dt, TUNED) for m in ("G1", "G2", "G3") for dt in (0.5, 1.0)]
+            + [("P", 1.0, TUNED), ("G1", 0.5, "mumps"), ("G1", 0.5, "mumps-reuse")])
+QUICK = dict(reference=dict(mesh="G2", dt=0.5, stack="mumps-reuse"),
+             matrix=[("G1", 0.5, "mumps"), ("G1", 0.5, "mumps-reuse"), ("G1", 1.0, "mumps-reuse"),
                      ("G1", 0.5, "mumps-reuse-ew"), ("G1", 0.5, "mumps-mn")])
 
 
@@ -270,7 +270,7 @@ def paper_section(out: Path, ranks: int, window: float) -> list:
     if not runs:
         return []
     labels = {"mumps": "MUMPS, fresh LU every Newton iteration, Newton rtol 1e-8",
-              "mumps-reuse": "coupled MUMPS LU kept, GMRES, refresh after 10 iterations",
+              "mumps-reuse": "coupled MUMPS LU kept, GMRES, cost rule, Newton rtol 1e-8",
               TUNED: f"`{TUNED}` (the default)"}
     lines = ["", "## Paper resolution (mesh P, 92,500 dofs, Δt = 0.5 s)", "",
              f"Rows run back to back by `--stage paper`, in one invocation.  Per-step "
@@ -302,7 +302,7 @@ def paper_section(out: Path, ranks: int, window: float) -> list:
         lines.append(f"\nNaive / tuned time per step (first {window:g} s, {ranks} ranks): "
                      f"**{per[('mumps', ranks)] / per[(TUNED, ranks)]:.1f}×**.")
     if ("mumps-reuse", ranks) in per and (TUNED, ranks) in per:
-        lines.append(f"Previous default / tuned: "
+        lines.append(f"Coupled kept LU (rtol 1e-8) / tuned: "
                      f"**{per[('mumps-reuse', ranks)] / per[(TUNED, ranks)]:.1f}×**.")
     if (TUNED, 1) in per and (TUNED, ranks) in per:
         lines.append(f"Speedup of {ranks} ranks over 1 (tuned, same window): "
@@ -472,12 +472,13 @@ which was not run again.
 * `mumps`: `preonly` + MUMPS LU, a fresh factorisation every Newton iteration (the
   straightforward set-up; `solver.mumps_ordering` picks the MUMPS ordering).
 * `fs-direct` (the default for coupled scenes, see above).
-* `mumps-reuse` (`solver: {linear: mumps, reuse: true, refresh: its}`): the Jacobian is assembled
+* `mumps-reuse` (`solver: {linear: mumps, reuse: true}`): the Jacobian is assembled
   every Newton iteration, but the MUMPS factors are kept across Newton iterations and
   time steps; right-preconditioned GMRES (true residual, relative 1e-6) corrects the
-  stale factors, which are rebuilt after a solve needing more than `refresh_its` (10)
-  iterations, and a Newton solve that fails on stale factors is repeated once with fresh
-  ones.  Newton keeps its quadratic convergence.
+  stale factors, which are rebuilt by the refresh rule (now the cost rule; the `quick`
+  rows of the first session ran with `refresh: its`, after a solve needing more than
+  10 iterations), and a Newton solve that fails on stale factors is repeated once with
+  fresh ones.  Newton keeps its quadratic convergence.
 * `mumps-reuse-ew`: the same with Eisenstat-Walker forcing terms.
 * `mumps-mn` (`lag_jacobian: true`): modified Newton, neither Jacobian nor factors
   updated until a field's residual falls by less than `lag_rate` per iteration.

@@ -303,6 +303,7 @@ def test_fbar_exact_for_homogeneous_compression(cell_type, shared_tmp):
     cfg = load_config(CONFIGS / "verification" / "confined_compression.yaml")
     cfg = replace(cfg, layers=tuple(replace(l, nu=0.4999) for l in cfg.layers),
                   physics=replace(cfg.physics, volumetric="fbar"),
+                  solver=replace(cfg.solver, linear="mumps"),  # F-bar: the coupled LU
                   mesh=replace(cfg.mesh, cell_type=cell_type))
     res = A.check_compression(cfg, shared_tmp / cell_type)
     scale = max(abs(p) for p in res["P_closed"])
@@ -319,6 +320,7 @@ def test_fbar_exact_for_free_thermal_expansion(cell_type, shared_tmp):
     cfg = load_config(CONFIGS / "verification" / "free_expansion.yaml")
     cfg = replace(cfg, layers=tuple(replace(l, nu=0.4999) for l in cfg.layers),
                   physics=replace(cfg.physics, volumetric="fbar"),
+                  solver=replace(cfg.solver, linear="mumps"),  # F-bar: the coupled LU
                   mesh=replace(cfg.mesh, cell_type=cell_type))
     res = A.check_free_expansion(cfg, shared_tmp / cell_type)
     assert res["status"] == "completed"
