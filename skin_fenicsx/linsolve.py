@@ -105,7 +105,7 @@ def configure(snes: PETSc.SNES, spec, prefix: str, space=None, blocks=None,
     elif spec.linear == "fieldsplit":
         if space is None or blocks is None:
             raise ValueError("the fieldsplit stack needs the function space and field blocks")
-        if space.num_sub_spaces > 2:  # F-bar's J̄ is neither block
+        if "T" in blocks and space.num_sub_spaces > 2:  # F-bar's J̄ is neither block
             raise ValueError("solver.linear = 'fieldsplit' knows only the u and ϑ blocks; "
                              "physics.volumetric: fbar needs solver.linear: mumps")
         _krylov(opts, p, spec)
