@@ -461,11 +461,23 @@ Tried and dropped (paper mesh, 2 ranks, first 10 s):
   are not built.  SuperLU_dist (METIS) factorised in 20 s, UMFPACK ran out of memory.
 * BLR factors at 1e-4 (ICNTL(35) = 2) factorise in 11 s but need 25 GMRES iterations.
 
-Meshes: G1 (6,000 dofs) is 0.9 K and 34 % (peak ‖σ‖) away from G2, so it is too coarse;
-Δt = 1 s adds about 2 K more (plan `quick`, first session).  Whether G2 (14,196 dofs,
-586 s on 2 ranks with the first session's stack) is within 0.1 K / 2 % of the paper
-resolution needs the `full` plan's matrix against the paper-resolution reference,
-which was not run again.
+Meshes and time steps (plan `full`, reference: the paper mesh P at Δt = 0.5 s, the
+whole-scene run above; the matrix rows ran while the CI suite was running on the same
+two cores, so their wall times are slower than idle, comparable only roughly):
+
+* No coarser graded mesh meets 0.1 K.  G1, G2 and G3 (6,000 to 28,900 dofs) stay
+  0.53, 0.54 and 0.60 K from P in the probe curves: the error does not fall from G1 to
+  G3, so it is not the in-plane grading under the indenter alone; the levels also differ
+  from P in the fat (6-10 cells against 20) and the outer cells, and none of them is
+  nested in P.  The cheapest set-up within 0.1 K found is P itself at Δt = 0.5 s.
+* Δt = 1 s adds about 2 K on every mesh (2.5-2.7 K), so Δt = 0.5 s is needed.
+* The peak ‖σ‖ (largest cell value at t = 25 s) is not a mesh-convergent quantity:
+  1.9 %, 53 % and 88 % away from P for G1, G2, G3.  The flat punch's edge is a stress
+  singularity, so the largest cell value follows the cells at the edge; a 2 % target on
+  it cannot be met by refinement.  A convergent stress measure (an average over a fixed
+  region, or the punch force) would be the thing to compare.
+* Whether P is within 0.1 K of a finer solution is not known: a finer reference
+  (about 280,000 dofs) did not fit in this session.
 
 ## Stacks and what they do here
 
