@@ -379,8 +379,11 @@ def report(base: Path, ranks: int, window: float, doc: Path, png: Path):
             continue
         for ax, e in zip(axes, (eT, None if es is None else 100 * es)):
             if e is not None:
+                ref_mesh = (FULL if label == "full" else QUICK)["reference"]["mesh"]
+                colour = f"C{list(STACKS).index(stack)}"
                 ax.scatter(r["wall_s"], max(e, 1e-4), marker=marks.get(stack, "o"),
-                           color=f"C{list(STACKS).index(stack)}", label=stack)
+                           color=colour if label == "full" else "none", edgecolors=colour,
+                           label=f"{stack} vs {ref_mesh} ({label})")
                 ax.annotate(f"{mesh} Δt={dt:g}", (r["wall_s"], max(e, 1e-4)), fontsize=7)
     for ax, lab, tol in zip(axes, ("max probe error |Δϑ| (K)", "peak ‖σ‖ error (%)"),
                             (0.1, 2.0)):
