@@ -297,14 +297,19 @@ def test_dt_grows_after_easy_steps():
 
 
 # ================================================================== F-bar
+def _nearly_incompressible_fbar(verification_case: str, cell_type: str):
+    """A verification config at ν = 0.4999 with F-bar (and the coupled LU it needs)."""
+    cfg = load_config(CONFIGS / "verification" / f"{verification_case}.yaml")
+    return replace(cfg, layers=tuple(replace(l, nu=0.4999) for l in cfg.layers),
+                   physics=replace(cfg.physics, volumetric="fbar"),
+                   solver=replace(cfg.solver, linear="mumps"),
+                   mesh=replace(cfg.mesh, cell_type=cell_type))
+
+
 @pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
 def test_fbar_exact_for_homogeneous_compression(cell_type, shared_tmp):
     """Confined compression to 70 % at 57 °C, ν = 0.4999: F-bar reproduces eq. 8."""
-    cfg = load_config(CONFIGS / "verification" / "confined_compression.yaml")
-    cfg = replace(cfg, layers=tuple(replace(l, nu=0.4999) for l in cfg.layers),
-                  physics=replace(cfg.physics, volumetric="fbar"),
-                  solver=replace(cfg.solver, linear="mumps"),  # F-bar: the coupled LU
-                  mesh=replace(cfg.mesh, cell_type=cell_type))
+    cfg = _nearly_incompressible_fbar("confined_compression", cell_type)
     res = A.check_compression(cfg, shared_tmp / cell_type)
     scale = max(abs(p) for p in res["P_closed"])
     assert res["status"] == "completed"
@@ -317,11 +322,7 @@ def test_fbar_exact_for_homogeneous_compression(cell_type, shared_tmp):
 def test_fbar_exact_for_free_thermal_expansion(cell_type, shared_tmp):
     """A free block heated by 30 K (T_initial ≠ ϑ_core, so J̄ starts at the average of
     1/J_ϑ), ν = 0.4999: F-bar gives the closed-form stretch and no stress."""
-    cfg = load_config(CONFIGS / "verification" / "free_expansion.yaml")
-    cfg = replace(cfg, layers=tuple(replace(l, nu=0.4999) for l in cfg.layers),
-                  physics=replace(cfg.physics, volumetric="fbar"),
-                  solver=replace(cfg.solver, linear="mumps"),  # F-bar: the coupled LU
-                  mesh=replace(cfg.mesh, cell_type=cell_type))
+    cfg = _nearly_incompressible_fbar("free_expansion", cell_type)
     res = A.check_free_expansion(cfg, shared_tmp / cell_type)
     assert res["status"] == "completed"
     assert abs(res["J"][0] / res["J"][1] - 1) < 1e-9
