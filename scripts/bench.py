@@ -183,7 +183,7 @@ def run_case(out: Path, name: str, tree: dict, key: dict, ranks: int, force: boo
     return result
 
 
-def PAPER_CASES(ranks, window):
+def paper_cases(ranks, window):
     """(stack, ranks, t_end) of the paper-resolution stage, run back to back."""
     return [("mumps", ranks, window),         # the straightforward set-up
             ("mumps-reuse", ranks, window),   # the previous default
@@ -262,7 +262,7 @@ def paper_section(out: Path, ranks: int, window: float) -> list:
     import numpy as np
 
     runs = {}
-    for stack, n, t_end in PAPER_CASES(ranks, window):
+    for stack, n, t_end in paper_cases(ranks, window):
         name = case_name("P", 0.5, stack, n, t_end)
         f = out / name / "result.json"
         if f.is_file():
@@ -429,8 +429,9 @@ measured on the paper mesh on 2 ranks, brought it to the figure above:
   `fieldsplit` with `blocks: direct` for the coupled scenes).  GMRES on a block
   Gauss-Seidel preconditioner, temperature first, with MUMPS factors of each block: LU
   of the ϑ block and LDLᵀ of the symmetric u block.  Together they hold 8.4e7 entries
-  against 2.4e8 for the coupled LU, factorise in 7.3 s against 15.8 s, and one
-  application costs 0.11 s against 0.22 s for a coupled triangular solve (2 ranks,
+  against 2.4e8 for the coupled LU, factorise in 4.5-7.3 s against 15.8-16.1 s, and one
+  application costs 0.11-0.13 s against 0.21-0.22 s for a coupled triangular solve
+  (2 ranks, two runs of `scripts/bench_linear.py`; the latest is in
   [performance_linear.md](performance_linear.md)).  A fresh pair needs 3 GMRES
   iterations at relative 1e-6 where the coupled LU needs 1.
   Aged factors lose accuracy through the displacement block only: with the u block
@@ -557,7 +558,7 @@ def main(argv=None) -> int:
             run_case(out, case_name(mesh, dt, stack, a.ranks), case_tree(mesh, dt, stack),
                      dict(mesh=mesh, dt=dt, stack=stack), a.ranks, a.force)
     if "paper" in a.stage and not a.quick:
-        for stack, n, t_end in PAPER_CASES(a.ranks, a.window):
+        for stack, n, t_end in paper_cases(a.ranks, a.window):
             run_case(out, case_name("P", 0.5, stack, n, t_end),
                      case_tree("P", 0.5, stack, t_end=t_end),
                      dict(mesh="P", dt=0.5, stack=stack, t_end=t_end), n, a.force)

@@ -5,7 +5,9 @@ Assembles the coupled Jacobian of configs/full.yaml (92,500 dofs) at the first s
 predictor (t = 0.5 s) and reports, for the coupled MUMPS LU and for the block factors of
 the default stack (ϑ LU, u LDLᵀ, block Gauss-Seidel under GMRES): factor entries,
 factorisation time, time per preconditioner application and GMRES iterations to
-relative 1e-6.  Writes docs/performance_linear.md.  Usage:
+relative 1e-6.  Both stacks are the project's own (``NewtonSolver`` with
+``skin_fenicsx.linsolve``), so the figures are those of the solver the runs use.
+Writes docs/performance_linear.md.  Usage:
 
     mpirun -n 2 .venv/bin/python scripts/bench_linear.py [--config configs/full.yaml]
 """
@@ -14,53 +16,54 @@ from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from mpi4py import MPI
-from petsc4py import PETSc
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _ksp(comm, A, opts, prefix, splits=None):
-    db = PETSc.Options()
-    for k, v in opts.items():
-        db[prefix + k] = v
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOptionsPrefix(prefix)
-    ksp.setOperators(A)
-    if splits:
-        ksp.getPC().setType("fieldsplit")
-        ksp.getPC().setFieldSplitIS(*splits)
-    ksp.setFromOptions()
-    return ksp, db, opts
+def measure(problem, spec, reps=3):
+    """Assembly, factorisation and solve figures of stack ``spec`` on the first system."""
+    from skin_fenicsx.solver import NewtonSolver
 
-
-def measure(comm, A, b, opts, splits=None, reps=3):
-    ksp, db, keys = _ksp(comm, A, opts, "lin_", splits)
-    x = b.duplicate()
-    t0 = time.perf_counter()
-    ksp.setUp()
-    ksp.solve(b, x)  # the factorisation happens here for the fieldsplit blocks
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        x.set(0.0)
-        ksp.solve(b, x)
-    per_solve = (time.perf_counter() - t0) / reps
-    its = max(1, ksp.getIterationNumber())
-    r = b.duplicate()
-    A.mult(x, r)
-    r.axpy(-1.0, b)
-    rel = r.norm() / b.norm()
-    pc = ksp.getPC()
-    subs = pc.getFieldSplitSubKSP() if splits else [ksp]
-    entries = sum(s.getPC().getFactorMatrix().getMumpsInfog(29) for s in subs)
-    for k in keys:
-        db.delValue("lin_" + k)
-    ksp.destroy()
-    return dict(entries=entries, factor=first - per_solve, its=its,
-                per_apply=per_solve / (its + 1), rel=rel)  # right preconditioning: its + 1
+    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
+                          problem.field_blocks(), spec)
+    newton._set_options(True)  # the stack's options, as during a Newton solve
+    try:
+        x = newton.wvec.copy()
+        t0 = time.perf_counter()
+        newton._jacobian(newton.snes, x, newton.A, newton.P or newton.A)
+        t_J = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        newton._residual(newton.snes, x, newton.b)
+        t_F = time.perf_counter() - t0
+        ksp = newton.snes.getKSP()
+        ksp.setOperators(newton.A, newton.P or newton.A)
+        ksp.setFromOptions()
+        y = newton.b.duplicate()
+        t0 = time.perf_counter()
+        ksp.solve(newton.b, y)  # set-up (factorisation) + first solve
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            ksp.solve(newton.b, y)
+        per_solve = (time.perf_counter() - t0) / reps
+        its = max(1, ksp.getIterationNumber())
+        r = newton.b.duplicate()
+        newton.A.mult(y, r)
+        r.axpy(-1.0, newton.b)
+        rel = r.norm() / newton.b.norm()
+        pc = ksp.getPC()
+        subs = pc.getFieldSplitSubKSP() if pc.getType() == "fieldsplit" else [ksp]
+        entries = sum(s.getPC().getFactorMatrix().getMumpsInfog(29) for s in subs)
+    finally:
+        newton._set_options(False)
+    out = dict(entries=entries, factor=first - per_solve, its=its, rel=rel, t_J=t_J, t_F=t_F,
+               per_apply=per_solve / (its + 1))  # right preconditioning: its + 1
+    newton.destroy()
+    return out
 
 
 def main(argv=None) -> int:
@@ -69,51 +72,25 @@ def main(argv=None) -> int:
     ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "performance_linear.md")
     a = ap.parse_args(argv)
 
-    import dolfinx.fem.petsc as fem_petsc
-    from dolfinx import fem
-
-    from skin_fenicsx import compat
     from skin_fenicsx.config import load_config
-    from skin_fenicsx.linsolve import field_index_sets
     from skin_fenicsx.scene import build_problem
 
     comm = MPI.COMM_WORLD
     cfg = load_config(a.config)
-    pb = build_problem(cfg, comm)
-    pb.set_time(cfg.time.dt_max, cfg.time.dt_max)
-    pb.predict(cfg.time.dt_max, None)
-    F, J = fem.form(pb.residual), fem.form(pb.jacobian)
-    A = fem_petsc.create_matrix(J)
-    t0 = time.perf_counter()
-    fem_petsc.assemble_matrix(A, J, bcs=pb.bcs)
-    A.assemble()
-    t_J = time.perf_counter() - t0
-    b = fem_petsc.create_vector(F)
-    w = compat.petsc_vec(pb.w)
-    t0 = time.perf_counter()
-    fem_petsc.assemble_vector(b, F)
-    compat.apply_lifting(b, [J], [pb.bcs], [w], -1.0)
-    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-    compat.set_bc(b, pb.bcs, w, -1.0)
-    t_F = time.perf_counter() - t0
-
-    gm = {"ksp_type": "gmres", "ksp_pc_side": "right", "ksp_norm_type": "unpreconditioned",
-          "ksp_rtol": 1e-6, "ksp_max_it": 200}
-    mumps = {"pc_factor_mat_solver_type": "mumps", "mat_mumps_icntl_14": 80}
-    rows = [("coupled LU (MUMPS)", measure(comm, A, b, {**gm, "pc_type": "lu", **mumps}))]
-    sets = field_index_sets(pb.W, pb.field_blocks())
-    fs = {**gm, "pc_fieldsplit_type": "multiplicative"}
-    for f, kind in (("T", "lu"), ("u", "cholesky")):
-        fs.update({f"fieldsplit_{f}_ksp_type": "preonly", f"fieldsplit_{f}_pc_type": kind,
-                   **{f"fieldsplit_{f}_{k}": v for k, v in mumps.items()}})
-    rows.append(("ϑ LU + u LDLᵀ, block Gauss-Seidel (default)",
-                 measure(comm, A, b, fs, splits=[("T", sets["T"]), ("u", sets["u"])])))
+    problem = build_problem(cfg, comm)
+    problem.set_time(cfg.time.dt_max, cfg.time.dt_max)
+    problem.predict(cfg.time.dt_max, None)
+    rows = [("coupled LU (MUMPS)", measure(problem, replace(cfg.solver, linear="mumps"))),
+            (f"default: {cfg.solver.linear}, blocks {cfg.solver.blocks} "
+             "(ϑ LU + u LDLᵀ, block Gauss-Seidel)", measure(problem, cfg.solver))]
     if comm.rank == 0:
+        m0 = rows[0][1]
         lines = ["# Linear solvers on one Jacobian at the paper's resolution", "",
                  f"Written by `scripts/bench_linear.py` on {comm.size} rank(s): "
-                 f"{pb.num_dofs()} dofs, the first step's Jacobian (t = "
-                 f"{cfg.time.dt_max:g} s).  Assembly: Jacobian {t_J:.2f} s, residual "
-                 f"{t_F:.2f} s.  Factors fresh; GMRES to relative 1e-6 (true residual).", "",
+                 f"{problem.num_dofs()} dofs, the first step's Jacobian (t = "
+                 f"{cfg.time.dt_max:g} s).  Assembly: Jacobian {m0['t_J']:.2f} s, residual "
+                 f"{m0['t_F']:.2f} s.  Factors fresh; GMRES to relative "
+                 f"{cfg.solver.ksp_rtol:g} (true residual).", "",
                  "| preconditioner | factor entries | factorisation s | s per application | "
                  "GMRES iterations | final relative residual |", "|---|---|---|---|---|---|"]
         for name, m in rows:

@@ -20,7 +20,7 @@ Stacks (``solver.linear`` in a config):
   ``linear: auto`` picks for the coupled scenes) factorises each block by MUMPS: LDLᵀ of
   the symmetric displacement block, LU of the temperature block, temperature first.  The
   two factors hold about a third of the entries of the coupled LU, and one application
-  costs about half a coupled triangular solve, for one or two more GMRES iterations; with
+  costs 50-60 % of a coupled triangular solve, for one or two more GMRES iterations; with
   ``solver.reuse`` they are kept like the coupled factors.  ``solver.blocks: amg`` puts
   GAMG (the six rigid-body modes as near-nullspace) on the displacement block and hypre
   BoomerAMG on the temperature block, with the system scaled symmetrically by its
