@@ -110,42 +110,27 @@ def worker(spec_file: Path) -> int:
 
     import skin_fenicsx.scene as scene
     from skin_fenicsx.config import config_from_dict
-    from skin_fenicsx.solver import NewtonSolver, TimeStepper
+    from skin_fenicsx.observers import StepRecorder
 
     spec = json.loads(spec_file.read_text())
     comm = MPI.COMM_WORLD
-    counts = dict(pc_setups=0, retries=0)
-    records = []
-
-    class CountingNewton(NewtonSolver):
-        def solve(self):
-            res = super().solve()
-            counts["pc_setups"] += res.pc_setups
-            counts["retries"] += int(res.retried)
-            return res
-
-    class RecordingStepper(TimeStepper):
-        def run(self, *args, on_step=None, **kwargs):
-            def hook(rec):
-                records.append(dict(t=rec.t, dt=rec.dt, newton=rec.newton, linear=rec.linear,
-                                    cutbacks=rec.cutbacks, wall=rec.wall,
-                                    assemble=rec.assemble, solve=rec.solve))
-                if on_step is not None:
-                    on_step(rec)
-            return super().run(*args, on_step=hook, **kwargs)
-
-    scene.NewtonSolver, scene.TimeStepper = CountingNewton, RecordingStepper
+    recorder = StepRecorder()
     cfg = config_from_dict(spec["config"], source=str(spec_file))
     out = Path(spec["outdir"])
     t0 = time.perf_counter()
     status = "completed"
     try:
-        summary = scene.run_scene(cfg, out / "run", overwrite=True, comm=comm, quiet=True)
+        summary = scene.run_scene(cfg, out / "run", overwrite=True, comm=comm, quiet=True,
+                                  observers=[recorder])
     except scene.SceneFailed as exc:
         status = f"failed: {exc}"
         summary = json.loads((out / "run" / "summary.json").read_text()) \
             if (out / "run" / "summary.json").is_file() else {}
     wall = time.perf_counter() - t0
+    records = [dict(t=r.t, dt=r.dt, newton=r.newton, linear=r.linear, cutbacks=r.cutbacks,
+                    wall=r.wall, assemble=r.assemble, solve=r.solve) for r in recorder.records]
+    counts = dict(pc_setups=sum(r.pc_setups for r in recorder.results),
+                  retries=sum(int(r.retried) for r in recorder.results))
     mem = comm.gather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, root=0)
     if comm.rank == 0:
         result = dict(spec=spec["key"], status=status, ranks=comm.size, wall_s=wall,

@@ -46,6 +46,8 @@ sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx import compat  # noqa: E402
 from skin_fenicsx.config import KELVIN, config_from_dict  # noqa: E402
+from skin_fenicsx.observers import Observer  # noqa: E402
+from skin_fenicsx.points import PointEvaluator  # noqa: E402
 
 DEMO = ROOT / "configs" / "demo.yaml"
 DOC = ROOT / "docs" / "stability.md"
@@ -155,7 +157,7 @@ def temperature_bounds(cfg) -> tuple[float, float]:
     return min(vals), max(vals)
 
 
-class Monitor:
+class Monitor(Observer):
     """Per accepted step: ϑ extremes, probes, and what the heating terms allow.
 
     The energy balance c_F ϑ̇ = −Div Q + Q_src − H_e has, besides conduction, perfusion
@@ -170,7 +172,6 @@ class Monitor:
     def __init__(self, problem, cfg):
         from dolfinx import fem
 
-        from skin_fenicsx.output import ProbeSampler
 
         self.problem, self.cfg = problem, cfg
         self.comm = problem.mesh.comm
@@ -186,7 +187,8 @@ class Monitor:
         self.pending = (0.0, 0.0)
         self.allow_hot = self.allow_cold = 0.0
         pts = np.array([[0.0, 0.0, cfg.thickness - d] for d in cfg.probe_depths])
-        self.probes = ProbeSampler(mesh, pts) if cfg.physics.temperature else None
+        self.probes = PointEvaluator(mesh, pts, "probe points") \
+            if cfg.physics.temperature else None
         self.rows = []  # t, dt, Tmin, Tmax, allow_cold, allow_hot, probes...
         self.coldest = (math.inf, None)  # (ϑ, reference point (x, y, depth)) over the run
         self._x = None
@@ -230,29 +232,26 @@ class Monitor:
             val, x = min(self.comm.allgather(mine), key=lambda v: v[0])
             self.coldest = (val, [x[0], x[1], self.cfg.thickness - x[2]])
         tmax = self.comm.allreduce(float(arr.max()) if n else -math.inf, op=MPI.MAX)
-        probes = self.probes(T) - self.cfg.T_core
+        probes = self.probes(T)[:, 0] - self.cfg.T_core
         self.rows.append([t, dt, tmin, tmax, self.allow_cold, self.allow_hot,
                           *map(float, probes)])
+
+
+class _Hook(Observer):
+    def __init__(self, fn):
+        self.on_step = fn
 
 
 def run_case(data: dict, comm=MPI.COMM_WORLD, log=None) -> dict:
     """Run one scene dict through the real solver path; never raises on non-convergence."""
     from skin_fenicsx.scene import build_problem, build_solvers
-    from skin_fenicsx.solver import ConvergenceFailure
+    from skin_fenicsx.stepping import ConvergenceFailure
 
     cfg = config_from_dict(data)
     wall0 = time.perf_counter()
     problem = build_problem(cfg, comm)
     newton, stepper = build_solvers(problem, cfg, comm)
     mon = Monitor(problem, cfg)
-    real_solve = newton.solve
-
-    def solve():
-        res = real_solve()
-        mon.after_solve(res)
-        return res
-
-    newton.solve = solve
     stats = dict(steps=0, newton=0, cutbacks=0, min_J=math.inf, t=0.0)
 
     def on_step(rec):
@@ -262,13 +261,12 @@ def run_case(data: dict, comm=MPI.COMM_WORLD, log=None) -> dict:
         stats["t"] = rec.t
         if rec.min_J is not None:
             stats["min_J"] = min(stats["min_J"], rec.min_J)
-        mon.on_step(rec)
         if log:
             log(f"    t={rec.t:7.3f} dt={rec.dt:.4g} newton={rec.newton} cut={rec.cutbacks}")
 
     status, message = "converged", ""
     try:
-        stepper.run(0.0, cfg.time.dt_initial, on_step=on_step)
+        stepper.run(0.0, cfg.time.dt_initial, observers=[mon, _Hook(on_step)])
     except ConvergenceFailure as exc:
         status, message = "failed", str(exc)
         stats["cutbacks"] += exc.cutbacks or 0  # cutbacks made in the failed step
@@ -348,7 +346,8 @@ def punch_force(data: dict, comm=MPI.COMM_WORLD) -> dict:
     from petsc4py import PETSc
 
     from skin_fenicsx.scene import build_problem
-    from skin_fenicsx.solver import NewtonSolver, TimeStepper
+    from skin_fenicsx.solver import NewtonSolver
+    from skin_fenicsx.stepping import TimeStepper
     from skin_fenicsx.verification import dirichlet_reaction
 
     cfg = config_from_dict(data)

@@ -234,7 +234,8 @@ def _solve_and_read_P(cfg, P_exact, comm) -> dict:
     from . import compat
     from .geometry import FACETS
     from .scene import build_problem
-    from .solver import NewtonSolver, TimeStepper
+    from .solver import NewtonSolver
+    from .stepping import TimeStepper
     from .verification import dirichlet_reaction
 
     problem = build_problem(cfg, comm)

@@ -5,7 +5,8 @@ component (u_x, u_y, u_z, ϑ, and J̄ of the F-bar option on tetrahedra), each D
 of freedom (J̄ of the F-bar option on hexahedra) by the input index of its cell, after
 all node keys; so a state saved on N ranks restores on M ranks.  Rank 0
 writes one ``.npz`` atomically (temporary name, then rename) beside a JSON record of
-the time stepper and of the outputs so far.
+the time stepper and of the state of every observer with a ``key`` (outputs so far,
+statistics, integrated quantities).
 """
 
 from __future__ import annotations
@@ -18,9 +19,11 @@ import numpy as np
 from mpi4py import MPI
 
 from . import compat
+from .observers import Observer
 from .output import atomic_write_text
 
-__all__ = ["StateKeys", "save_checkpoint", "load_checkpoint", "CheckpointError"]
+__all__ = ["StateKeys", "save_checkpoint", "load_checkpoint", "CheckpointError",
+           "Checkpointer"]
 
 
 class CheckpointError(RuntimeError):
@@ -127,3 +130,75 @@ def load_checkpoint(directory: Path, keys: StateKeys, functions: dict) -> dict:
         f.x.array[:] = data[name][pos]
         f.x.scatter_forward()
     return meta
+
+
+class Checkpointer(Observer):
+    """Saves the state every ``every`` steps, and at the end of a run that did not complete.
+
+    Parameters
+    ----------
+    directory
+        The ``checkpoint/`` folder of the run directory.
+    problem
+        The problem whose ``w``, ``w_n`` and ``w_nm1`` are saved.
+    fingerprint
+        Identifies the scene; a resume with another one is refused.
+    every
+        Steps between checkpoints (0: only at the end of an unfinished run).
+    stepper
+        Has ``state()``/``load_state()`` (the time stepper's history).
+    comm
+        The run's communicator.
+
+    The observers whose ``state()`` is saved under their ``key`` are named with
+    :meth:`track` (once they exist: on resume they are built after :meth:`restore`).
+    """
+
+    def __init__(self, directory: Path, problem, fingerprint: str, every: int, stepper,
+                 comm=MPI.COMM_WORLD):
+        self.directory, self.fingerprint, self.every = Path(directory), fingerprint, every
+        self.stepper, self.comm = stepper, comm
+        self.stateful: list = []
+        self.keys = StateKeys(problem.W)
+        self.functions = {"w": problem.w, "w_n": problem.w_n, "w_nm1": problem.w_nm1}
+
+    def track(self, observers) -> None:
+        """Save and restore the state of these observers too (those with a ``key``)."""
+        keys = [o.key for o in self.stateful]
+        for o in observers:
+            if o.key is not None:
+                if o.key in keys:
+                    raise ValueError(f"two observers share the checkpoint key '{o.key}'")
+                self.stateful.append(o)
+                keys.append(o.key)
+
+    def save(self, t: float, step: int) -> None:
+        """Write the current state as the checkpoint of time ``t`` after ``step`` steps."""
+        meta = dict(t=t, step=step, fingerprint=self.fingerprint, stepper=self.stepper.state(),
+                    observers={o.key: o.state() for o in self.stateful})
+        save_checkpoint(self.directory, self.keys, self.functions, meta, self.comm)
+
+    def restore(self) -> dict:
+        """Fill the problem's functions from the checkpoint; returns its record."""
+        meta = load_checkpoint(self.directory, self.keys, self.functions)
+        if meta.get("fingerprint") != self.fingerprint:
+            raise CheckpointError(f"--resume {self.directory.parent}: the checkpoint was "
+                                  f"written by a different scene configuration")
+        if "observers" not in meta:
+            raise CheckpointError(f"--resume {self.directory.parent}: the checkpoint was "
+                                  f"written by an older skin_fenicsx; run the scene again")
+        return meta
+
+    def load_states(self, meta: dict) -> None:
+        """Restore the stepper and every stateful observer from a checkpoint record."""
+        self.stepper.load_state(meta["stepper"])
+        for o in self.stateful:
+            o.load_state(meta["observers"].get(o.key, {}))
+
+    def on_step(self, rec):
+        if self.every and rec.step % self.every == 0:
+            self.save(rec.t, rec.step)
+
+    def finish(self, status, t, step):
+        if status != "completed":
+            self.save(t, step)

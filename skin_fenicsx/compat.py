@@ -111,7 +111,7 @@ def colliding_cells(mesh, points: np.ndarray) -> np.ndarray:
     """For each point (N x 3), one local cell that contains it, or -1.
 
     An owned cell is preferred to a ghost: a point on a face between two ranks' cells
-    must be claimed by a rank that owns one of them (see output.ProbeSampler).
+    must be claimed by a rank that owns one of them (see points.PointEvaluator).
     """
     tdim = mesh.topology.dim
     n_owned = mesh.topology.index_map(tdim).size_local

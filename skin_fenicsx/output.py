@@ -21,7 +21,7 @@ from mpi4py import MPI
 from . import compat
 from .config import KELVIN
 
-__all__ = ["atomic_write_text", "prepare_run_directory", "OutputExists", "ProbeSampler",
+__all__ = ["atomic_write_text", "prepare_run_directory", "OutputExists",
            "FieldWriter", "ProbeTable", "write_json"]
 
 
@@ -74,32 +74,6 @@ def prepare_run_directory(path: Path, overwrite: bool = False, resume: bool = Fa
     if error:
         raise OutputExists(error)
     return path
-
-
-class ProbeSampler:
-    """Values of a scalar P1 function at fixed reference points, gathered on all ranks."""
-
-    def __init__(self, mesh, points: np.ndarray):
-        self.mesh = mesh
-        self.points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-        cells = compat.colliding_cells(mesh, self.points)
-        n_owned = mesh.topology.index_map(mesh.topology.dim).size_local
-        # A point is evaluated by the lowest rank that owns a cell containing it.
-        mine = np.where((cells >= 0) & (cells < n_owned), mesh.comm.rank,
-                        mesh.comm.size).astype(np.int64)
-        owner = np.empty_like(mine)
-        mesh.comm.Allreduce(mine, owner, op=MPI.MIN)  # elementwise (pickled MIN fails on arrays)
-        missing = np.where(owner == mesh.comm.size)[0]
-        if missing.size:
-            raise ValueError(f"probe points outside the mesh: {self.points[missing].tolist()}")
-        self._local = np.where(owner == mesh.comm.rank)[0]
-        self._cells = cells[self._local]
-
-    def __call__(self, f) -> np.ndarray:
-        vals = np.zeros(len(self.points))
-        if self._local.size:
-            vals[self._local] = f.eval(self.points[self._local], self._cells).reshape(-1)
-        return self.mesh.comm.allreduce(vals, op=MPI.SUM)
 
 
 class ProbeTable:

@@ -26,10 +26,10 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from . import compat
 from .config import KELVIN
+from .points import PointEvaluator
 
-__all__ = ["PointEvaluator", "SectionSampler", "section_file"]
+__all__ = ["SectionSampler", "section_file"]
 
 
 def section_file(outdir: Path, t: float) -> Path:
@@ -38,44 +38,6 @@ def section_file(outdir: Path, t: float) -> Path:
     plots.section_files reads the same pattern back.
     """
     return Path(outdir) / f"section_t{t:g}.npz"
-
-
-class PointEvaluator:
-    """Values of a function (any value size) at fixed points, the same on every rank.
-
-    Each point is evaluated by the lowest rank with a local cell (owned or ghost) that
-    contains it; the results are summed over ranks (the others contribute zeros).  Ghost
-    cells count because a point on a partition boundary may be found first in a ghost
-    cell on every rank; the functions evaluated must have up-to-date ghost values
-    (``scatter_forward``), as the problem's and FieldWriter's copies do.
-    """
-
-    def __init__(self, mesh, points: np.ndarray):
-        self.mesh = mesh
-        self.points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-        cells = compat.colliding_cells(mesh, self.points)
-        comm = mesh.comm
-        mine = np.where(cells >= 0, comm.rank, comm.size).astype(np.int64)
-        owner = np.empty_like(mine)
-        comm.Allreduce(mine, owner, op=MPI.MIN)  # buffer reduction: elementwise minimum
-        missing = np.where(owner == comm.size)[0]
-        if missing.size:
-            raise ValueError(f"{missing.size} section points lie outside the mesh, "
-                             f"e.g. {self.points[missing[0]].tolist()}")
-        self._local = np.where(owner == comm.rank)[0]
-        self._cells = cells[self._local]
-
-    def __call__(self, f) -> np.ndarray:
-        """Array (points, value size) of ``f`` at the points."""
-        shape = f.ufl_shape
-        size = int(np.prod(shape)) if shape else 1
-        vals = np.zeros((len(self.points), size))
-        if self._local.size:
-            vals[self._local] = np.asarray(
-                f.eval(self.points[self._local], self._cells)).reshape(-1, size)
-        out = np.empty_like(vals)
-        self.mesh.comm.Allreduce(vals, out, op=MPI.SUM)
-        return out
 
 
 def _levels(values: np.ndarray, comm, scale: float) -> np.ndarray:
@@ -116,7 +78,7 @@ class SectionSampler:
         X, Z = np.meshgrid(self.xg, self.zg)  # (nz, nx)
         self.X, self.Z = X, Z
         pts = np.column_stack([X.ravel(), np.full(X.size, self.y), Z.ravel()])
-        self.evaluate = PointEvaluator(mesh, pts)
+        self.evaluate = PointEvaluator(mesh, pts, "section points")
         self.comm = comm
 
     @property

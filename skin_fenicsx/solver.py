@@ -1,9 +1,7 @@
-"""Nonlinear and time-stepping solvers: PETSc SNES and adaptive backward Euler.
+"""The nonlinear solver: PETSc SNES with per-field convergence tests.
 
 Nothing here reads YAML or writes files.  Every Newton solve checks its converged
-reason; the time stepper restores the last good state and cuts Δt back after a failed
-solve, a NaN/Inf residual or an inverted element (J <= 0 at a quadrature point), and
-stops with :class:`ConvergenceFailure` naming time, step and reason when it cannot go on.
+reason; the time loop that calls it is :mod:`skin_fenicsx.stepping`.
 """
 
 from __future__ import annotations
@@ -12,10 +10,8 @@ import itertools
 import math
 import time as _time
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
-import ufl
 from dolfinx import fem
 import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
@@ -23,8 +19,7 @@ from petsc4py import PETSc
 
 from . import compat, linsolve
 
-__all__ = ["NewtonResult", "NewtonSolver", "ConvergenceFailure", "StepRecord", "TimeStepper",
-           "min_jacobian"]
+__all__ = ["NewtonResult", "NewtonSolver"]
 
 _counter = itertools.count()
 _REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items()
@@ -258,126 +253,3 @@ class NewtonSolver:
         for obj in (self.snes, self.A, self.P, self.b, self.x, *self._keep):
             if obj is not None:
                 obj.destroy()
-
-
-def min_jacobian(u, degree: int) -> float:
-    """Minimum of det(I + Grad u) over all quadrature points of the mesh (global)."""
-    mesh = u.function_space.mesh
-    pts = compat.quadrature_points(compat.cell_name(mesh), degree)
-    expr = fem.Expression(ufl.det(ufl.Identity(3) + ufl.grad(u)), pts)
-    n = mesh.topology.index_map(mesh.topology.dim).size_local
-    vals = compat.expression_eval(expr, mesh, np.arange(n, dtype=np.int32))
-    local = float(np.min(vals)) if vals.size else math.inf
-    return mesh.comm.allreduce(local, op=MPI.MIN)
-
-
-class ConvergenceFailure(RuntimeError):
-    """The time stepper could not continue; the message names time, step and reason."""
-
-    def __init__(self, t: float, step: int, dt: float, reason: str, cutbacks: int | None = None,
-                 limit: str = ""):
-        self.t, self.step, self.dt, self.reason = t, step, dt, reason
-        self.cutbacks, self.limit = cutbacks, limit
-        after = "the allowed cutbacks" if cutbacks is None else \
-            f"{cutbacks} cutback{'s' if cutbacks != 1 else ''}"
-        why = f" ({limit})" if limit else ""
-        super().__init__(f"step {step} from t = {t:.6g} s with dt = {dt:.3g} s failed "
-                         f"after {after}{why}: {reason}")
-
-
-@dataclass
-class StepRecord:
-    step: int
-    t: float
-    dt: float
-    newton: int
-    linear: int
-    cutbacks: int
-    wall: float
-    assemble: float
-    solve: float
-    min_J: float | None
-
-
-class TimeStepper:
-    """Backward Euler steps of at most ``dt_max`` that land on every breakpoint."""
-
-    def __init__(self, problem, newton: NewtonSolver, tspec, breakpoints=(),
-                 check_J: bool = True, quadrature_degree: int = 2):
-        self.problem, self.newton, self.tspec = problem, newton, tspec
-        self.breakpoints = sorted(set(float(b) for b in breakpoints if 0 < b < tspec.t_end)
-                                  | {float(tspec.t_end)})
-        self.check_J = check_J
-        self.q = quadrature_degree
-        self.dt_prev: float | None = None
-        self.dt_next: float | None = None
-        self.total_cutbacks = 0
-
-    def _next_stop(self, t):
-        for b in self.breakpoints:
-            if b > t + 1e-12:
-                return b
-        return self.tspec.t_end
-
-    def _attempt(self, t_new, dt):
-        p = self.problem
-        p.set_time(t_new, dt)
-        if self.tspec.predictor:
-            p.predict(dt, self.dt_prev)
-        else:
-            p.restore()
-        res = self.newton.solve()
-        if not res.converged:
-            return res, None, f"Newton did not converge ({res.reason})"
-        u = p.displacement() if self.check_J else None
-        minJ = min_jacobian(u, self.q) if u is not None else None
-        if minJ is not None and not minJ > 0:
-            return res, minJ, f"inverted element (min J = {minJ:.3g})"
-        return res, minJ, None
-
-    def run(self, t0: float, dt0: float, step0: int = 0,
-            on_step: Callable[[StepRecord], None] | None = None,
-            should_stop: Callable[[], bool] | None = None) -> float:
-        """Advance from ``t0`` to ``t_end`` (or until ``should_stop()`` after a step).
-
-        Returns the time reached; ``self.dt_next`` is the step size it would try next.
-        """
-        ts = self.tspec
-        t, dt, step = t0, min(dt0, ts.dt_max), step0
-        while t < ts.t_end - 1e-12:
-            stop = self._next_stop(t)
-            h = min(dt, stop - t)
-            if stop - (t + h) < 1e-9 * max(1.0, stop):
-                h = stop - t
-            cut = 0
-            wall0 = _time.perf_counter()
-            while True:
-                res, minJ, why = self._attempt(t + h, h)
-                if why is None:
-                    break
-                self.problem.restore()
-                cut += 1
-                self.total_cutbacks += 1
-                if cut > ts.max_cutbacks or h / 2 < ts.dt_min:
-                    limit = (f"time.max_cutbacks = {ts.max_cutbacks} reached"
-                             if cut > ts.max_cutbacks else
-                             f"halving dt again would pass time.dt_min = {ts.dt_min:g} s")
-                    raise ConvergenceFailure(t, step + 1, h, why, cutbacks=cut - 1, limit=limit)
-                h = h / 2
-            self.problem.commit()
-            t += h
-            step += 1
-            self.dt_prev = h
-            if on_step is not None:
-                on_step(StepRecord(step=step, t=t, dt=h, newton=res.iterations,
-                                   linear=res.linear_iterations, cutbacks=cut,
-                                   wall=_time.perf_counter() - wall0,
-                                   assemble=res.assemble_time, solve=res.solve_time,
-                                   min_J=minJ))
-            base = dt if cut == 0 else h  # a step trimmed to land on a stop keeps dt
-            easy = res.iterations <= ts.easy_newton and cut == 0
-            dt = min(base * ts.growth, ts.dt_max) if easy else base
-            self.dt_next = dt
-            if should_stop is not None and should_stop():
-                break
-        return t

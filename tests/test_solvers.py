@@ -16,7 +16,9 @@ from mpi4py import MPI
 from conftest import shortened
 from skin_fenicsx.config import ConfigError, config_from_dict
 from skin_fenicsx.scene import build_problem
-from skin_fenicsx.solver import NewtonSolver, TimeStepper
+from skin_fenicsx.observers import StepRecorder
+from skin_fenicsx.solver import NewtonSolver
+from skin_fenicsx.stepping import TimeStepper
 
 REL_U = 1e-6  # max |u - u_mumps| / max |u_mumps|
 ABS_T = 1e-6  # K, max |ϑ - ϑ_mumps|
@@ -136,8 +138,9 @@ def test_fieldsplit_direct_keeps_its_block_factors(coarse):
     newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
                           problem.field_blocks(), cfg.solver)
     stepper = TimeStepper(problem, newton, cfg.time, check_J=True)
-    records = []
-    stepper.run(0.0, cfg.time.dt_initial, on_step=records.append)
+    recorder = StepRecorder()
+    records = recorder.records
+    stepper.run(0.0, cfg.time.dt_initial, observers=[recorder])
     assert len(records) >= 2
     factors = _block_factors(newton)
     assert len(factors) == 2

@@ -36,12 +36,13 @@ from petsc4py import PETSc
 
 from conftest import CONFIGS, ROOT
 from skin_fenicsx import analytic as A
-from skin_fenicsx import compat, solver as solver_mod
+from skin_fenicsx import compat, stepping as stepping_mod
 from skin_fenicsx.checkpoint import StateKeys, load_checkpoint, save_checkpoint
 from skin_fenicsx.config import ConfigError, TimeSpec, config_from_dict, load_config
 from skin_fenicsx.scene import SceneFailed, build_problem, run_scene
-from skin_fenicsx.solver import (ConvergenceFailure, NewtonResult, NewtonSolver, TimeStepper,
-                                 min_jacobian)
+from skin_fenicsx.observers import StepRecorder
+from skin_fenicsx.solver import NewtonResult, NewtonSolver
+from skin_fenicsx.stepping import ConvergenceFailure, TimeStepper, min_jacobian
 from skin_fenicsx.verification import deformed_heated_state, taylor_test
 from skin_fenicsx.weakform import vertex_measure
 
@@ -107,15 +108,16 @@ def _stepper(ok, monkeypatch, minJ=lambda p: 0.9, **time):
                                   "growth": 2.0, "easy_newton": 4, **time})
     p = FakeProblem()
     n = FakeNewton(p, ok)
-    monkeypatch.setattr(solver_mod, "min_jacobian", lambda u, q: minJ(p))
+    monkeypatch.setattr(stepping_mod, "min_jacobian", lambda u, q: minJ(p))
     return p, n, TimeStepper(p, n, spec, breakpoints=[2.0], check_J=True)
 
 
 def test_stepper_cuts_back_restores_and_grows_again(monkeypatch):
     """Newton fails for Δt > 0.3: halve until it converges, grow after easy steps."""
     p, n, st = _stepper(lambda t, dt: dt <= 0.3, monkeypatch)
-    recs = []
-    t = st.run(0.0, 1.0, on_step=recs.append)
+    recorder = StepRecorder()
+    recs = recorder.records
+    t = st.run(0.0, 1.0, observers=[recorder])
     assert t == pytest.approx(4.0)
     for (t_a, dt_a, good), nxt in zip(n.attempts, n.attempts[1:]):
         if not good:  # a failure is retried from the same start with half the step
@@ -145,9 +147,10 @@ def test_stepper_bounds_cutbacks_and_names_time_step_reason(monkeypatch, limit):
     time = dict(max_cutbacks=3) if limit == "max_cutbacks" else dict(dt_min=0.2)
     p, n, st = _stepper(lambda t, dt: t <= 1.5 + 1e-12, monkeypatch, dt_initial=0.5,
                         dt_max=0.5, growth=1.0, **time)
-    recs = []
+    recorder = StepRecorder()
+    recs = recorder.records
     with pytest.raises(ConvergenceFailure) as info:
-        st.run(0.0, 0.5, on_step=recs.append)
+        st.run(0.0, 0.5, observers=[recorder])
     exc = info.value
     assert exc.t == pytest.approx(1.5) and exc.step == 4
     assert recs[-1].t == pytest.approx(1.5) and recs[-1].step == 3
@@ -166,8 +169,9 @@ def test_stepper_rejects_an_inverted_element(monkeypatch):
     """A converged step with min J <= 0 is cut back like a failed one."""
     p, n, st = _stepper(lambda t, dt: True, monkeypatch,
                         minJ=lambda p: -0.1 if p.dt > 0.3 else 0.5)
-    recs = []
-    st.run(0.0, 1.0, on_step=recs.append)
+    recorder = StepRecorder()
+    recs = recorder.records
+    st.run(0.0, 1.0, observers=[recorder])
     assert recs and all(r.dt <= 0.3 for r in recs) and recs[0].cutbacks == 2
     assert all(r.min_J == 0.5 for r in recs)
     p, n, st = _stepper(lambda t, dt: True, monkeypatch, minJ=lambda p: 0.0, max_cutbacks=1)
@@ -204,8 +208,9 @@ def test_nan_residual_is_a_cutback_not_a_crash():
     problem.predict = predict
     results, real_solve = [], newton.solve
     newton.solve = lambda: results.append(real_solve()) or results[-1]
-    recs = []
-    stepper.run(0.0, 0.5, on_step=recs.append)
+    recorder = StepRecorder()
+    recs = recorder.records
+    stepper.run(0.0, 0.5, observers=[recorder])
     newton.destroy()
     first = results[0]
     assert not first.converged
@@ -288,8 +293,9 @@ def test_dt_grows_after_easy_steps():
     cfg, problem, newton = _solver(small_scene(
         indenter={"depth": 0.0}, time={"t_end": 2.0, "dt_max": 0.8, "dt_initial": 0.05,
                                        "growth": 2.0, "easy_newton": 10}))
-    recs = []
-    TimeStepper(problem, newton, cfg.time).run(0.0, 0.05, on_step=recs.append)
+    recorder = StepRecorder()
+    recs = recorder.records
+    TimeStepper(problem, newton, cfg.time).run(0.0, 0.05, observers=[recorder])
     newton.destroy()
     dts = [r.dt for r in recs]
     assert dts[:4] == pytest.approx([0.05, 0.1, 0.2, 0.4])
