@@ -11,7 +11,7 @@ export OMP_NUM_THREADS := 1
 MPIRUN ?= mpirun -n $(NP)
 STAMP ?= $(shell date +%Y%m%d-%H%M%S)
 
-.PHONY: setup demo test test-slow test-other-debian compare-releases verify bench
+.PHONY: setup demo test lint test-slow test-other-debian compare-releases verify bench config-doc
 
 setup:
 	@scripts/setup.sh $(VENV)
@@ -21,9 +21,18 @@ demo: setup
 	$(MPIRUN) $(VENV)/bin/skin-fenicsx run configs/demo.yaml --output results/demo-$(STAMP)
 	@echo "demo results: results/demo-$(STAMP)/ (open fields.xdmf in ParaView; probes.csv; summary.json; *.png)"
 
-## The test suite: serially, then the parallel part on $(NP) ranks
-test: setup
+## The test suite: the linter, the suite serially, then the parallel part on $(NP) ranks
+test: setup lint
 	@scripts/run_tests.sh $(PY) "$(MPIRUN)"
+
+## pyflakes, pycodestyle and McCabe complexity (settings in .flake8); the config reference
+lint: setup
+	/usr/bin/python3 -m flake8 skin_fenicsx scripts tests
+	$(PY) scripts/config_reference.py --check
+
+## docs/config.md from the config declarations
+config-doc: setup
+	$(PY) scripts/config_reference.py
 
 test-slow: setup
 	$(PY) -m pytest -q -m slow --runslow

@@ -7,7 +7,8 @@ set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 venv="${1:-$here/.venv}"
 pkgs=(python3-dolfinx-real python3-gmsh python3-yaml python3-pytest python3-matplotlib
-      python3-scipy python3-venv python3-pip python3-setuptools libopenblas0-serial openmpi-bin)
+      python3-scipy python3-venv python3-pip python3-setuptools python3-flake8 libopenblas0-serial
+      openmpi-bin)
 
 missing=()
 for p in "${pkgs[@]}"; do

@@ -57,32 +57,25 @@ def _plot(run_dir: Path) -> int:
     return 0
 
 
-def main(argv=None) -> int:
-    args = _parser().parse_args(argv)
-    if args.command == "plot":
-        return _plot(args.run_dir)
-    from .config import ConfigError, load_config
+def _validate(args, cfg) -> int:
+    print(f"{args.config}: valid scene '{cfg.name}' ({len(cfg.layers)} layers, "
+          f"{cfg.mesh.cell_type} mesh, t_end = {cfg.time.t_end:g} s)")
+    return 0
 
-    try:
-        cfg = load_config(args.config)
-    except ConfigError as exc:
-        return _fail(str(exc))
-    if args.command == "validate":
-        print(f"{args.config}: valid scene '{cfg.name}' ({len(cfg.layers)} layers, "
-              f"{cfg.mesh.cell_type} mesh, t_end = {cfg.time.t_end:g} s)")
-        return 0
 
+def _mesh(args, cfg) -> int:
     from mpi4py import MPI
 
-    if args.command == "mesh":
-        from .geometry import block_spec_from_config, create_geometry
+    from .geometry import block_spec_from_config, create_geometry
 
-        out = args.output or Path("meshes") / f"{cfg.name}.msh"
-        geo = create_geometry(block_spec_from_config(cfg), MPI.COMM_WORLD, write_to=out)
-        if MPI.COMM_WORLD.rank == 0:
-            print(f"wrote {out}: {geo.num_cells()} cells {geo.cells_per_layer()}")
-        return 0
+    out = args.output or Path("meshes") / f"{cfg.name}.msh"
+    geo = create_geometry(block_spec_from_config(cfg), MPI.COMM_WORLD, write_to=out)
+    if MPI.COMM_WORLD.rank == 0:
+        print(f"wrote {out}: {geo.num_cells()} cells {geo.cells_per_layer()}")
+    return 0
 
+
+def _run(args, cfg) -> int:
     from .checkpoint import CheckpointError
     from .output import OutputExists
     from .scene import SceneFailed, SceneInterrupted, run_scene
@@ -100,6 +93,34 @@ def main(argv=None) -> int:
     except SceneInterrupted as exc:
         return _fail(str(exc), code=130)
     return 0
+
+
+_COMMANDS = {"validate": _validate, "mesh": _mesh, "run": _run}
+
+
+def main(argv=None) -> int:
+    """The ``skin-fenicsx`` command; returns its exit status.
+
+    Parameters
+    ----------
+    argv
+        The arguments (default: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        0 on success, 2 for bad input, 3 for a run that failed, 130 when interrupted.
+    """
+    args = _parser().parse_args(argv)
+    if args.command == "plot":
+        return _plot(args.run_dir)
+    from .config import ConfigError, load_config
+
+    try:
+        cfg = load_config(args.config)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    return _COMMANDS[args.command](args, cfg)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 import ufl
@@ -71,98 +70,124 @@ def _outer_cells(spec: BlockSpec, extent: float) -> int:
     return max(1, round(spec.outer_cells * (extent - spec.patch) / (spec.length - spec.patch)))
 
 
-def build_block(model, spec: BlockSpec):
-    """Add the layered quarter block to a gmsh ``model`` and mesh it; returns ``model``."""
-    geo = model.geo
+def _top_face(geo, spec: BlockSpec, hex_mesh: bool):
+    """The top face as 2 x 2 transfinite surfaces; returns (corner points, surfaces)."""
     H, L, W, a = spec.height, spec.length, spec.width, spec.patch
-    hex_mesh = spec.cell_type == "hexahedron"
     xs, ys = (0.0, a, L), (0.0, a, W)
     pts = {(i, j): geo.addPoint(xs[i], ys[j], H) for i in range(3) for j in range(3)}
-
-    def line(p, q, n, prog):
-        tag = geo.addLine(pts[p], pts[q])
-        return tag, n, prog
-
     nx = (spec.patch_cells, _outer_cells(spec, L))
     ny = (spec.patch_cells, _outer_cells(spec, W))
     r = spec.outer_progression
     lines = {}
     for j in range(3):  # lines along x, oriented away from the patch
         for i in range(2):
-            lines[("x", i, j)] = line((i, j), (i + 1, j), nx[i], r if i == 1 else 1.0)
+            lines[("x", i, j)] = (geo.addLine(pts[(i, j)], pts[(i + 1, j)]), nx[i],
+                                  r if i == 1 else 1.0)
     for i in range(3):  # lines along y
         for j in range(2):
-            lines[("y", i, j)] = line((i, j), (i, j + 1), ny[j], r if j == 1 else 1.0)
-
-    surfaces = {}
+            lines[("y", i, j)] = (geo.addLine(pts[(i, j)], pts[(i, j + 1)]), ny[j],
+                                  r if j == 1 else 1.0)
+    surfaces = []
     for i in range(2):
         for j in range(2):
             bottom, right = lines[("x", i, j)][0], lines[("y", i + 1, j)][0]
             top, left = lines[("x", i, j + 1)][0], lines[("y", i, j)][0]
             loop = geo.addCurveLoop([bottom, right, -top, -left])
-            surfaces[(i, j)] = geo.addPlaneSurface([loop])
-
+            surfaces.append(geo.addPlaneSurface([loop]))
     for tag, n, prog in lines.values():
         geo.mesh.setTransfiniteCurve(tag, n + 1, "Progression", prog)
     if hex_mesh:
-        for s in surfaces.values():
+        for s in surfaces:
             geo.mesh.setTransfiniteSurface(s)
             geo.mesh.setRecombine(2, s)
+    return pts, surfaces
 
-    # Extrude the top down, one layer at a time.
-    current = [(2, s) for s in surfaces.values()]
+
+def _extrude_layers(geo, spec: BlockSpec, surfaces, hex_mesh: bool) -> list[list[int]]:
+    """Extrude the top down, one layer at a time; the volume tags of each layer."""
+    current = [(2, s) for s in surfaces]
     volumes = []
     for layer in spec.layers:
         out = geo.extrude(current, 0.0, 0.0, -layer.thickness, numElements=[layer.cells],
                           recombine=hex_mesh)
-        tops, vols = [], []
-        k = 0
-        while k < len(out):  # per extruded surface: new surface, volume, 4 laterals
-            tops.append(out[k])
-            vols.append(out[k + 1][1])
-            k += 6
-        volumes.append(vols)
-        current = tops
-    geo.synchronize()
+        # per extruded surface: the new surface, the volume, 4 lateral surfaces
+        current = [out[k] for k in range(0, len(out), 6)]
+        volumes.append([out[k + 1][1] for k in range(0, len(out), 6)])
+    return volumes
 
+
+def _facet_group(bbox, spec: BlockSpec) -> str | None:
+    """The FACETS name of a boundary surface from its bounding box (None: interior)."""
+    H, L, W, a = spec.height, spec.length, spec.width, spec.patch
+    tol = 1e-9 * max(L, W, H)
+    x0, y0, z0, x1, y1, z1 = bbox
+    planes = (("bottom", abs(z0) < tol and abs(z1) < tol),
+              ("top", abs(z0 - H) < tol and abs(z1 - H) < tol),
+              ("lateral_x", abs(x0 - L) < tol and abs(x1 - L) < tol),
+              ("lateral_y", abs(y0 - W) < tol and abs(y1 - W) < tol),
+              ("symmetry_x", abs(x0) < tol and abs(x1) < tol),
+              ("symmetry_y", abs(y0) < tol and abs(y1) < tol))
+    name = next((n for n, on in planes if on), None)
+    if name == "top":
+        return "patch" if x1 <= a + tol and y1 <= a + tol else "top_free"
+    return name
+
+
+def _tag(model, spec: BlockSpec, volumes) -> None:
+    """Physical groups: one per layer (1, 2, ...), and the boundary parts of FACETS."""
     for idx, (layer, vols) in enumerate(zip(spec.layers, volumes), start=1):
         model.addPhysicalGroup(3, vols, idx)
         model.setPhysicalName(3, idx, layer.name)
-
     groups = {name: [] for name in FACETS}
-    tol = 1e-9 * max(L, W, H)
     for _, s in model.getEntities(2):
-        x0, y0, z0, x1, y1, z1 = model.getBoundingBox(2, s)
-        if abs(z0) < tol and abs(z1) < tol:
-            groups["bottom"].append(s)
-        elif abs(z0 - H) < tol and abs(z1 - H) < tol:
-            patch = x1 <= a + tol and y1 <= a + tol
-            groups["patch" if patch else "top_free"].append(s)
-        elif abs(x0 - L) < tol and abs(x1 - L) < tol:
-            groups["lateral_x"].append(s)
-        elif abs(y0 - W) < tol and abs(y1 - W) < tol:
-            groups["lateral_y"].append(s)
-        elif abs(x0) < tol and abs(x1) < tol:
-            groups["symmetry_x"].append(s)
-        elif abs(y0) < tol and abs(y1) < tol:
-            groups["symmetry_y"].append(s)
+        name = _facet_group(model.getBoundingBox(2, s), spec)
+        if name is not None:
+            groups[name].append(s)
     for name, tag in FACETS.items():
         model.addPhysicalGroup(2, groups[name], tag)
         model.setPhysicalName(2, tag, name)
 
+
+def _tet_size_field(model, spec: BlockSpec, corners) -> None:
+    """Size field of the tetrahedral mesh: fine over the patch, growing to the outer
+    spacing far away."""
+    L, W, a = spec.length, spec.width, spec.patch
+    h_fine = a / spec.patch_cells
+    h_far = (L - a) / max(1, spec.outer_cells)
+    field = model.mesh.field
+    f_dist = field.add("Distance")
+    field.setNumbers(f_dist, "PointsList", corners)
+    f_thr = field.add("Threshold")
+    field.setNumber(f_thr, "InField", f_dist)
+    field.setNumber(f_thr, "SizeMin", h_fine)
+    field.setNumber(f_thr, "SizeMax", max(h_far, h_fine))
+    field.setNumber(f_thr, "DistMin", 1.5 * a)
+    field.setNumber(f_thr, "DistMax", 0.6 * max(L, W))
+    field.setAsBackgroundMesh(f_thr)
+
+
+def build_block(model, spec: BlockSpec):
+    """Add the layered quarter block to a gmsh ``model`` and mesh it.
+
+    Parameters
+    ----------
+    model
+        ``gmsh.model``, with a model added.
+    spec
+        The block, its layers and its cell counts.
+
+    Returns
+    -------
+    gmsh.model
+        ``model``, meshed, with the physical groups of the layers and of FACETS.
+    """
+    hex_mesh = spec.cell_type == "hexahedron"
+    pts, surfaces = _top_face(model.geo, spec, hex_mesh)
+    volumes = _extrude_layers(model.geo, spec, surfaces, hex_mesh)
+    model.geo.synchronize()
+    _tag(model, spec, volumes)
     if not hex_mesh:
-        # Size field: fine over the patch, growing to the outer spacing far away.
-        h_fine = a / spec.patch_cells
-        h_far = (L - a) / max(1, spec.outer_cells)
-        f_dist = model.mesh.field.add("Distance")
-        model.mesh.field.setNumbers(f_dist, "PointsList", [pts[(0, 0)], pts[(1, 1)]])
-        f_thr = model.mesh.field.add("Threshold")
-        model.mesh.field.setNumber(f_thr, "InField", f_dist)
-        model.mesh.field.setNumber(f_thr, "SizeMin", h_fine)
-        model.mesh.field.setNumber(f_thr, "SizeMax", max(h_far, h_fine))
-        model.mesh.field.setNumber(f_thr, "DistMin", 1.5 * a)
-        model.mesh.field.setNumber(f_thr, "DistMax", 0.6 * max(L, W))
-        model.mesh.field.setAsBackgroundMesh(f_thr)
+        _tet_size_field(model, spec, [pts[(0, 0)], pts[(1, 1)]])
     model.mesh.generate(3)
     return model
 

@@ -28,8 +28,8 @@ from .output import FieldWriter, ProbeTable
 from .points import PointEvaluator
 from .sections import SectionSampler
 
-__all__ = ["Observer", "StepRecorder", "RunStatistics", "ProbeOutput", "FieldOutput", "ProgressLine",
-           "probe_points", "probe_labels"]
+__all__ = ["Observer", "StepRecorder", "RunStatistics", "ProbeOutput", "FieldOutput",
+           "ProgressLine", "probe_points", "probe_labels"]
 
 log = get_logger("run")
 

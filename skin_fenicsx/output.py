@@ -51,25 +51,50 @@ def write_json(path: Path, data: dict, comm=MPI.COMM_WORLD) -> None:
         atomic_write_text(path, json.dumps(data, indent=2, sort_keys=False, default=str) + "\n")
 
 
+def _clear(path: Path) -> None:
+    """Remove everything inside the folder ``path``."""
+    for child in path.iterdir():
+        if child.is_file() or child.is_symlink():
+            child.unlink()
+        else:
+            shutil.rmtree(child)
+
+
+def _directory_problem(path: Path, overwrite: bool, resume: bool) -> str | None:
+    """Why ``path`` cannot be a run directory, or None (then it is prepared)."""
+    if path.exists() and not path.is_dir():
+        return f"{path} exists and is not a directory"
+    if path.is_dir() and any(path.iterdir()) and not (overwrite or resume):
+        return (f"output directory {path} already holds results; choose another "
+                f"--output, or pass --overwrite to replace them")
+    if overwrite and path.is_dir() and not resume:
+        _clear(path)
+    path.mkdir(parents=True, exist_ok=True)
+    return None
+
+
 def prepare_run_directory(path: Path, overwrite: bool = False, resume: bool = False,
                           comm=MPI.COMM_WORLD) -> Path:
-    """Create the run directory; refuse to reuse a non-empty one unless told to."""
+    """Create the run directory; refuse to reuse a non-empty one unless told to.
+
+    Parameters
+    ----------
+    path
+        The run directory.
+    overwrite
+        Empty an existing run directory first.
+    resume
+        Keep what is there (a run continues in it).
+    comm
+        Rank 0 checks and prepares; every rank raises the same error.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = Path(path)
-    error = None
-    if comm.rank == 0:
-        if path.exists() and not path.is_dir():
-            error = f"{path} exists and is not a directory"
-        elif path.is_dir() and any(path.iterdir()) and not (overwrite or resume):
-            error = (f"output directory {path} already holds results; choose another "
-                     f"--output, or pass --overwrite to replace them")
-        else:
-            if overwrite and path.is_dir() and not resume:
-                for child in path.iterdir():
-                    if child.is_file() or child.is_symlink():
-                        child.unlink()
-                    else:
-                        shutil.rmtree(child)
-            path.mkdir(parents=True, exist_ok=True)
+    error = _directory_problem(path, overwrite, resume) if comm.rank == 0 else None
     error = comm.bcast(error, root=0)
     if error:
         raise OutputExists(error)

@@ -11,8 +11,6 @@ a finished run, and the scene calls :func:`plot_run` on rank 0 at the end of a r
 
 from __future__ import annotations
 
-import csv
-import json
 from pathlib import Path
 
 import numpy as np
@@ -20,53 +18,13 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
-__all__ = ["section_files", "load_section", "read_probes", "plot_probes", "plot_section", "plot_run", "plot_probe_comparison"]
+from .rundir import RunDirectory, load_section
+
+__all__ = ["plot_probes", "plot_section", "plot_run", "plot_probe_comparison"]
 
 _LABELS = {"stratum_corneum": "stratum corneum", "viable_epidermis": "viable epidermis",
            "dermis": "dermis", "subcutaneous_fat": "subcutaneous fat"}
 _DPI = 110
-
-
-def section_files(run_dir: Path) -> dict[float, Path]:
-    """{snapshot time: path} of the ``section_t<t>.npz`` files of a run, sorted by time
-    (the files sections.SectionSampler writes)."""
-    found = {}
-    for p in Path(run_dir).glob("section_t*.npz"):
-        try:
-            found[float(p.stem[len("section_t"):])] = p
-        except ValueError:
-            continue
-    return dict(sorted(found.items()))
-
-
-def load_section(path: Path) -> dict:
-    """The arrays of one section file as a plain dict."""
-    with np.load(path) as data:
-        return {k: data[k] for k in data.files}
-
-
-def _summary(run_dir: Path) -> dict:
-    p = Path(run_dir) / "summary.json"
-    return json.loads(p.read_text()) if p.is_file() else {}
-
-
-def read_probes(run_dir: Path) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
-    """(t in s, {probe label: ϑ − ϑ_core in K}) from ``probes.csv``, or None if absent."""
-    p = Path(run_dir) / "probes.csv"
-    if not p.is_file():
-        return None
-    with open(p, newline="") as fh:
-        rows = list(csv.reader(fh))
-    if len(rows) < 2:
-        return None
-    head = rows[0]
-    data = np.array(rows[1:], dtype=float).reshape(len(rows) - 1, len(head))
-    curves = {}
-    for j, name in enumerate(head[1:], start=1):
-        label = name[3:] if name.startswith("dT_") else name
-        label = label[:-2] if label.endswith("_K") else label
-        curves[label] = data[:, j]
-    return data[:, 0], curves
 
 
 def _save(fig: Figure, out: Path) -> Path:
@@ -91,12 +49,13 @@ def _probe_caption(summary: dict, labels) -> dict[str, str]:
 
 def plot_probes(run_dir: Path, out: Path | None = None) -> Path | None:
     """ϑ − ϑ_core at the probes over time; None when the run solved no temperature."""
-    run_dir = Path(run_dir)
-    probes = read_probes(run_dir)
-    if probes is None:
+    run = RunDirectory(run_dir)
+    run_dir = run.path
+    if not run.has_probes():
         return None
-    t, curves = probes
-    summary = _summary(run_dir)
+    probes = run.probes()
+    t, curves = probes.t, probes.as_dict()
+    summary = run.summary()
     names = _probe_caption(summary, curves)
     fig = Figure(figsize=(6.4, 4.2))
     ax = fig.add_subplot()
@@ -146,7 +105,7 @@ def plot_section(path: Path, out: Path | None = None, summary: dict | None = Non
     """ϑ, ‖σ‖ and ‖E‖ on the section of one ``section_t<t>.npz`` file (deformed)."""
     path = Path(path)
     sec = load_section(path)
-    summary = summary if summary is not None else _summary(path.parent)
+    summary = summary if summary is not None else RunDirectory(path.parent).summary()
     panels = []
     if "temperature_C" in sec:
         panels.append(("temperature_C", r"$\vartheta$ [°C]", "inferno", False))
@@ -190,26 +149,26 @@ def plot_section(path: Path, out: Path | None = None, summary: dict | None = Non
 
 def plot_run(run_dir: Path) -> list[Path]:
     """All figures of a run directory; returns the files written."""
-    run_dir = Path(run_dir)
-    summary = _summary(run_dir)
+    run = RunDirectory(run_dir)
+    summary = run.summary()
     written = []
-    p = plot_probes(run_dir)
+    p = plot_probes(run.path)
     if p is not None:
         written.append(p)
-    for _, path in section_files(run_dir).items():
+    for path in run.section_files().values():
         written.append(plot_section(path, summary=summary))
     return written
 
 
 def plot_probe_comparison(runs: dict[str, Path], out: Path, reference: str | None = None) -> Path:
     """Probe curves of several runs, one panel per probe (runs without ϑ are skipped)."""
-    data = {name: read_probes(d) for name, d in runs.items()}
-    data = {k: v for k, v in data.items() if v is not None}
+    dirs = {name: RunDirectory(d) for name, d in runs.items()}
+    data = {name: (r.probes().t, r.probes().as_dict()) for name, r in dirs.items()
+            if r.has_probes()}
     if not data:
         raise ValueError("none of the runs has probe curves")
-    first = next(iter(data.values()))[1]
-    labels = list(first)
-    captions = _probe_caption(_summary(next(iter(runs.values()))), labels)
+    labels = list(next(iter(data.values()))[1])
+    captions = _probe_caption(next(iter(dirs.values())).summary(), labels)
     fig = Figure(figsize=(9.0, 6.0))
     axes = [fig.add_subplot(2, 2, k + 1) for k in range(len(labels))] if len(labels) <= 4 \
         else [fig.add_subplot(len(labels), 1, k + 1) for k in range(len(labels))]

@@ -35,7 +35,7 @@ __all__ = ["SectionSampler", "section_file"]
 def section_file(outdir: Path, t: float) -> Path:
     """Path of the section file of snapshot time ``t`` (s) in a run directory.
 
-    plots.section_files reads the same pattern back.
+    rundir.RunDirectory.section_files reads the same pattern back.
     """
     return Path(outdir) / f"section_t{t:g}.npz"
 

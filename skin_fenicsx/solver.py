@@ -195,13 +195,7 @@ class NewtonSolver:
         s = self.settings
         done = {k: r[k] <= max(self.atol[k], s.rtol * self._r0[k]) for k in r}
         if it > 0 and self.reuse:
-            ksp = snes.getKSP()
-            if ksp.getConvergedReason() < 0 or self._refresh_due(ksp.getIterationNumber()):
-                self.refresh_preconditioner()
-            if self.lag:  # modified Newton: refresh when a field contracts too slowly
-                prev = self.history[-2]
-                if any(not done[k] and r[k] > s.lag_rate * prev[k] for k in r):
-                    self.refresh_preconditioner()
+            self._maybe_refresh(snes.getKSP(), r, done)
         if all(done.values()):
             if it == 0:
                 return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
@@ -209,6 +203,16 @@ class NewtonSolver:
         if it >= s.max_it:
             return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
         return PETSc.SNES.ConvergedReason.ITERATING
+
+    def _maybe_refresh(self, ksp, r: dict, done: dict) -> None:
+        """Reuse mode: mark the kept preconditioner for a rebuild after a failed or costly
+        linear solve, or (modified Newton) when an unconverged field contracts too slowly."""
+        if ksp.getConvergedReason() < 0 or self._refresh_due(ksp.getIterationNumber()):
+            self.refresh_preconditioner()
+        if self.lag:
+            prev = self.history[-2]
+            if any(not done[k] and r[k] > self.settings.lag_rate * prev[k] for k in r):
+                self.refresh_preconditioner()
 
     # ------------------------------------------------------------------ solve
     def solve(self) -> NewtonResult:

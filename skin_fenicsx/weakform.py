@@ -108,36 +108,83 @@ def vertex_measure(dx):
     return ufl.Measure("dx", domain=domain, subdomain_data=dx.subdomain_data(), metadata=md)
 
 
-def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_cool,
-                     h, theta_ext, sw: Switches, body_force=None, extra_supply=None,
-                     flux_data=None, ds_flux=None, fbar: FBarFields | None = None):
-    """The residual form R_u + R_ϑ (+ R_J̄ with the F-bar option).
-
-    ``u``/``theta`` are the unknowns (``u`` may be a zero vector when mechanics is off,
-    ``theta`` a constant ϑ0 when temperature is off), ``v``/``s`` their test functions
-    (None for a field that is not solved).  ``extra_supply`` is a heat supply per
-    reference volume; ``flux_data`` an outward referential flux on ``ds_flux`` (both
-    used by manufactured solutions).  ``fbar`` holds J̄ when ``sw.volumetric`` is
-    ``"fbar"``.  Returns (form, dict of diagnostics expressions).
-    """
-    F, J, C = cm.kinematics(u)
-    th = ufl.variable(theta)
+def _stresses(F, J_theta_of, th, mat: Material, volumetric: str, fbar):
+    """(F_m, P_m, P): the gradient the energy sees, its stress, and the stress of the
+    momentum balance (standard: all F and P; F-bar: Ψ(F̄) and its pull to F)."""
     lmbda, mu = cm.lame_parameters(mat.E, mat.nu)
-    volumetric = getattr(sw, "volumetric", "standard")
     if volumetric == "fbar":
         if fbar is None:
             raise ValueError("volumetric = 'fbar' needs the J̄ field (fbar=FBarFields(...))")
         # Ĵ = J̄ J_ϑ, with J_ϑ of the plain expression ``theta``, not of the variable
         # ``th``: ∂/∂ϑ (entropy, H_e) is then taken at fixed F̄.
-        J_hat = fbar.J_bar * cm.thermal_volume_change(theta, mat.alpha, mat.theta0)
-        F_m = ufl.variable(cm.fbar(F, J_hat))  # the gradient the energy sees
+        J_hat = fbar.J_bar * J_theta_of
+        F_m = ufl.variable(cm.fbar(F, J_hat))
         P_m = cm.piola_stress(F_m, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
-        P = cm.fbar_stress(P_m, F, J_hat)  # in equilibrium: ∫ P : Grad δu = 0
-    elif volumetric == "standard":
-        F_m = F
-        P = P_m = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
-    else:
-        raise ValueError(f"volumetric formulation {volumetric!r} is not 'standard' or 'fbar'")
+        return F_m, P_m, cm.fbar_stress(P_m, F, J_hat)  # in equilibrium: ∫ P : Grad δu = 0
+    if volumetric == "standard":
+        P = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
+        return F, P, P
+    raise ValueError(f"volumetric formulation {volumetric!r} is not 'standard' or 'fbar'")
+
+
+def _heat_sources(form, th, J, s, dx, mat: Material, sw: Switches, heating: dict):
+    """Add −∫ J (Pennes + metabolic supply) s: the supplies per current volume, pulled
+    back to the reference volume."""
+    supplies = []
+    if sw.perfusion:
+        supplies.append(cm.pennes_supply(th, mat.rho_b, mat.c_b, mat.omega_b, mat.theta_art))
+    if sw.metabolism:
+        supplies.append(cm.metabolic_supply(mat.q_met))
+        heating["metabolic"] = cm.reference_supply(J, cm.metabolic_supply(mat.q_met))
+    if supplies:
+        form -= cm.reference_supply(J, sum(supplies)) * s * dx
+    return form
+
+
+def _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat, volumetric, fbar,
+                   heating: dict):
+    """Add ∫ H_e s, the thermoelastic heating of the rate (F_m − F_m,n)/Δt."""
+    F_n = ufl.Identity(len(u)) + ufl.grad(u_n)
+    if volumetric == "fbar":
+        J_theta_n = cm.thermal_volume_change(theta_n, mat.alpha, mat.theta0)
+        F_n = cm.fbar(F_n, fbar.J_bar_n * J_theta_n)
+    H_e = cm.thermoelastic_heating(P_m, th, (F_m - F_n) / dt)
+    heating["thermoelastic"] = -H_e
+    return form + H_e * s * dx
+
+
+def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_cool,
+                     h, theta_ext, sw: Switches, body_force=None, extra_supply=None,
+                     flux_data=None, ds_flux=None, fbar: FBarFields | None = None):
+    """The residual form R_u + R_ϑ (+ R_J̄ with the F-bar option).
+
+    Parameters
+    ----------
+    u, theta
+        The unknowns (``u`` may be a zero vector when mechanics is off, ``theta`` a
+        constant ϑ0 when temperature is off); ``u_n``, ``theta_n`` the previous step.
+    v, s
+        Their test functions (None for a field that is not solved).
+    mat, sw, dt, dx
+        Material coefficients, physics switches, time step, cell measure.
+    ds_cool, h, theta_ext
+        Cooled boundary measure (or None), film coefficient, ambient temperature.
+    body_force, extra_supply, flux_data, ds_flux
+        Manufactured-solution data: body force, heat supply per reference volume,
+        outward referential flux on ``ds_flux``.
+    fbar
+        J̄ when ``sw.volumetric`` is ``"fbar"``.
+
+    Returns
+    -------
+    tuple
+        (form, dict of diagnostics expressions).
+    """
+    F, J, C = cm.kinematics(u)
+    th = ufl.variable(theta)
+    volumetric = getattr(sw, "volumetric", "standard")
+    J_theta = cm.thermal_volume_change(theta, mat.alpha, mat.theta0)
+    F_m, P_m, P = _stresses(F, J_theta, th, mat, volumetric, fbar)
     form = 0
     heating = {}  # volumetric terms of R_ϑ that may drive ϑ outside its data's range
     if v is not None:
@@ -146,31 +193,17 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
             form -= ufl.inner(body_force, v) * dx
         if volumetric == "fbar":  # J̄ = an average of J/J_ϑ (cell mean or nodal)
             k = fbar.scale
-            J_mech = J / cm.thermal_volume_change(theta, mat.alpha, mat.theta0)
-            form += k * fbar.J_bar * fbar.r * fbar.dx - k * J_mech * fbar.r * dx
+            form += k * fbar.J_bar * fbar.r * fbar.dx - k * (J / J_theta) * fbar.r * dx
     if s is not None:
         Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
-        supplies = []
-        if sw.perfusion:
-            supplies.append(cm.pennes_supply(th, mat.rho_b, mat.c_b, mat.omega_b,
-                                             mat.theta_art))
-        if sw.metabolism:
-            supplies.append(cm.metabolic_supply(mat.q_met))
-            heating["metabolic"] = cm.reference_supply(J, cm.metabolic_supply(mat.q_met))
         dx_c = vertex_measure(dx) if getattr(sw, "lumped_capacity", False) else dx
         form += mat.c_F * (th - theta_n) / dt * s * dx_c - ufl.inner(Q, ufl.grad(s)) * dx
-        if supplies:
-            form -= cm.reference_supply(J, sum(supplies)) * s * dx
+        form = _heat_sources(form, th, J, s, dx, mat, sw, heating)
         if extra_supply is not None:
             form -= extra_supply * s * dx
         if sw.thermoelastic_heating and sw.mechanics:
-            F_n = ufl.Identity(len(u)) + ufl.grad(u_n)
-            if volumetric == "fbar":
-                F_n = cm.fbar(F_n, fbar.J_bar_n * cm.thermal_volume_change(
-                    theta_n, mat.alpha, mat.theta0))
-            H_e = cm.thermoelastic_heating(P_m, th, (F_m - F_n) / dt)
-            form += H_e * s * dx
-            heating["thermoelastic"] = -H_e
+            form = _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat,
+                                  volumetric, fbar, heating)
         if ds_cool is not None:
             N = ufl.FacetNormal(ds_cool.ufl_domain())
             ratio = cm.area_ratio(J, C, N, sw.area_ratio if sw.mechanics else "none")

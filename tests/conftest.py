@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import gc
-import tempfile
 from dataclasses import replace
 from pathlib import Path
 
 import pytest
+import yaml
 from mpi4py import MPI
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,3 +58,30 @@ def shortened(cfg, t_end, **time_changes):
     out = replace(cfg.output, fields_at=tuple(t for t in cfg.output.fields_at if t <= t_end)
                   or (t_end,))
     return replace(cfg, time=time, output=out)
+
+
+#: The coarse test scene: 2 + 4 cells in-plane each way (graded 1.3), layer cells below;
+#: 6 x 6 x 7 = 252 hexahedra, 1568 coupled dofs.
+COARSE_MESH = dict(patch_cells=2, outer_cells=4, outer_progression=1.3)
+COARSE_CELLS = {"stratum_corneum": 1, "viable_epidermis": 1, "dermis": 2, "subcutaneous_fat": 3}
+
+
+def coarse(cfg, t_end=None, **mesh):
+    """``cfg`` on the coarse test mesh (and, with ``t_end``, shortened, with one snapshot
+    at t_end); ``mesh`` overrides mesh keys."""
+    cfg = replace(cfg, layers=tuple(replace(l, cells=COARSE_CELLS.get(l.name, 1))
+                                    for l in cfg.layers),
+                  mesh=replace(cfg.mesh, **{**COARSE_MESH, **mesh}))
+    if t_end is not None:
+        cfg = shortened(cfg, t_end)
+        cfg = replace(cfg, output=replace(cfg.output, fields_at=(t_end,)))
+    return cfg
+
+
+def coarse_scene_dict(name: str = "demo") -> dict:
+    """The YAML tree of ``configs/<name>.yaml`` on the coarse test mesh."""
+    data = yaml.safe_load((CONFIGS / f"{name}.yaml").read_text())
+    data.setdefault("mesh", {}).update(COARSE_MESH)
+    layers = data.get("layers") or [{"name": n} for n in COARSE_CELLS]
+    data["layers"] = [dict(layer, cells=COARSE_CELLS.get(layer["name"], 1)) for layer in layers]
+    return data

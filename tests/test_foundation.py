@@ -1,7 +1,5 @@
 """Mesh, materials, residual and a few steps of the demo scene."""
 
-import csv
-import json
 import subprocess
 import sys
 from dataclasses import replace
@@ -12,10 +10,11 @@ from dolfinx import fem
 import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
 
-from conftest import CONFIGS, ROOT, shortened
+from conftest import shortened
 from skin_fenicsx import compat
 from skin_fenicsx.geometry import FACETS, block_spec_from_config, create_geometry
 from skin_fenicsx.problem import SkinProblem
+from skin_fenicsx.rundir import RunDirectory
 
 
 def _integral(form, comm=MPI.COMM_WORLD):
@@ -90,17 +89,19 @@ def test_demo_steps_give_finite_fields_and_probe_csv(demo_config, shared_tmp):
     assert summary["status"] == "completed"
     assert summary["steps"]["steps"] == 3
     MPI.COMM_WORLD.barrier()
-    rows = list(csv.reader(open(out / "probes.csv")))
-    assert rows[0][0] == "t_s" and len(rows[0]) == 1 + len(cfg.layers)
-    data = np.array(rows[1:], dtype=float)
+    run = RunDirectory(out)
+    head = (out / "probes.csv").read_text().splitlines()[0].split(",")
+    assert head == ["t_s", *(f"dT_{layer.name}_K" for layer in cfg.layers)]
+    probes = run.probes()
+    assert probes.labels == tuple(layer.name for layer in cfg.layers)
+    data = np.column_stack([probes.t, probes.values])
     assert np.allclose(data[:, 0], [0.0, 0.5, 1.0, 1.5])
     assert np.all(np.isfinite(data))
     assert np.all(np.abs(data[0, 1:]) < 1e-10)
     # the 90 °C patch heats the stratum corneum at once, deeper layers less
     assert data[-1, 1] > 10.0
     assert data[-1, 1] > data[-1, 2] > data[-1, 3] >= data[-1, 4] - 1e-9
-    s = json.loads((out / "summary.json").read_text())
-    snap = s["snapshots"]["1.5"]
+    snap = run.snapshot(1.5)
     assert np.isfinite(snap["max_cauchy_stress_norm"]) and snap["max_cauchy_stress_norm"] > 0
     assert 0 < snap["min_J"] < 1
     assert 36.0 < snap["max_temperature_C"] <= 90.0 + 1e-6

@@ -1,6 +1,5 @@
 """`mpirun -n 2` gives the serial results: probe curves and summary figures."""
 
-import json
 import shutil
 import subprocess
 import sys
@@ -8,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from skin_fenicsx.rundir import RunDirectory
 from test_restart import ENV, _scene
 
 MPIRUN = shutil.which("mpirun")
@@ -28,8 +28,8 @@ def test_two_ranks_reproduce_the_serial_run(tmp_path):
         assert proc.returncode == 0, proc.stderr
         # progress is printed once, by rank 0
         assert proc.stdout.count("step    1 ") == 1
-        runs[n] = (np.loadtxt(out / "probes.csv", delimiter=",", skiprows=1),
-                   json.loads((out / "summary.json").read_text()))
+        run = RunDirectory(out)
+        runs[n] = (run.probes().values, run.summary())
     (p1, s1), (p2, s2) = runs[1], runs[2]
     assert s2["ranks"] == 2 and s1["ranks"] == 1
     assert s1["dofs"] == s2["dofs"] and s1["cells"] == s2["cells"]

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import CONFIGS
+from conftest import coarse_scene_dict
+from skin_fenicsx.rundir import read_probe_file
 
 MPIRUN = shutil.which("mpirun")
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
@@ -20,9 +21,8 @@ ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIR
 
 
 def _scene(tmp_path, t_end=6.0):
-    data = yaml.safe_load((CONFIGS / "demo.yaml").read_text())
+    data = coarse_scene_dict("demo")
     data["name"] = "restart"
-    data["mesh"].update(outer_cells=4)
     data["time"] = {"t_end": t_end, "dt_max": 0.5}
     data["output"] = {"fields_at": [t_end], "checkpoint_every": 2}
     path = tmp_path / "restart.yaml"
@@ -36,7 +36,8 @@ def _cmd(nproc, *args):
 
 
 def _rows(path):
-    return np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    p = read_probe_file(path)
+    return np.column_stack([p.t, p.values])
 
 
 def _kill_after(cmd, probes, n_rows, cwd):
@@ -59,7 +60,7 @@ def _kill_after(cmd, probes, n_rows, cwd):
 def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, ranks):
     if max(ranks) > 1 and MPIRUN is None:
         pytest.skip("mpirun not available")
-    cfg = _scene(tmp_path, t_end=15.0)  # 30 steps: long enough to be killed after 4
+    cfg = _scene(tmp_path, t_end=25.0)  # 50 steps: long enough to be killed after 4
     ref = tmp_path / "ref"
     subprocess.run(_cmd(ranks[0], "run", str(cfg), "--output", str(ref), "--quiet"),
                    cwd=tmp_path, env=ENV, check=True, capture_output=True, timeout=600,

@@ -11,7 +11,6 @@ import gc
 import subprocess
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,27 +20,15 @@ import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from conftest import CONFIGS, ROOT, shortened
+from conftest import CONFIGS, ROOT, coarse
 from skin_fenicsx import compat
 from skin_fenicsx.config import KELVIN, load_config
 from skin_fenicsx.geometry import FACETS, block_spec_from_config, create_geometry
 from skin_fenicsx.problem import SkinProblem, indenter_depth, patch_temperature
+from skin_fenicsx.rundir import RunDirectory
 from skin_fenicsx.scene import build_problem, run_scene
 
 SCENES = ["full", "thermal_driven", "mechanical_driven", "rigid_conductor"]
-COARSE_CELLS = {"stratum_corneum": 1, "viable_epidermis": 1, "dermis": 2, "subcutaneous_fat": 3}
-
-
-def coarse(cfg, t_end=None, **mesh):
-    """``cfg`` on a coarse mesh (and, with ``t_end``, shortened, one snapshot at t_end)."""
-    cfg = replace(cfg, layers=tuple(replace(l, cells=COARSE_CELLS.get(l.name, 1))
-                                    for l in cfg.layers),
-                  mesh=replace(cfg.mesh, patch_cells=2, outer_cells=4, outer_progression=1.3,
-                               **mesh))
-    if t_end is not None:
-        cfg = shortened(cfg, t_end)
-        cfg = replace(cfg, output=replace(cfg.output, fields_at=(t_end,)))
-    return cfg
 
 
 def scene(name, t_end=None):
@@ -54,11 +41,6 @@ def _vertices(mesh) -> int:
 
 def _integral(form, comm=MPI.COMM_WORLD):
     return comm.allreduce(fem.assemble_scalar(fem.form(form)), op=MPI.SUM)
-
-
-def _load_section(path):
-    with np.load(path) as d:
-        return {k: d[k] for k in d.files}
 
 
 # ----------------------------------------------------------------------- configs
@@ -91,7 +73,8 @@ def test_scene_configs_state_the_paper_experiments():
     assert cfgs["thermal_driven"].indenter.T_press == full.indenter.T_press
     mech = cfgs["mechanical_driven"].indenter
     assert mech.depth == full.indenter.depth
-    assert mech.T_press == pytest.approx(full.T_core) and mech.T_release == pytest.approx(full.T_core)
+    assert mech.T_press == pytest.approx(full.T_core)
+    assert mech.T_release == pytest.approx(full.T_core)
     rigid = cfgs["rigid_conductor"].physics
     assert not rigid.mechanics and rigid.temperature and rigid.perfusion and rigid.metabolism
 
@@ -223,7 +206,7 @@ def test_scene_runs_a_few_steps(name, shared_tmp):
     MPI.COMM_WORLD.barrier()
     assert summary["status"] == "completed" and summary["steps"]["steps"] == 3
     snap = summary["snapshots"][f"{t_end:g}"]
-    sec = _load_section(out / f"section_t{t_end:g}.npz")
+    sec = RunDirectory(out).section(t_end)
     assert float(sec["t"]) == t_end
     H, a = cfg.thickness, cfg.indenter.half_width
     top = np.isclose(sec["z"], H)
@@ -232,8 +215,8 @@ def test_scene_runs_a_few_steps(name, shared_tmp):
     # the patch carries the scene's data: ϑ (°C) and u_z
     T_patch_C = patch_temperature(cfg.indenter, t_end) - KELVIN
     assert np.allclose(sec["temperature_C"][patch], T_patch_C, atol=1e-8)
-    rows = np.loadtxt(out / "probes.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert np.allclose(rows[:, 0], [0.0, 0.5, 1.0, 1.5]) and np.all(np.isfinite(rows))
+    probes = RunDirectory(out).probes()
+    assert np.allclose(probes.t, [0.0, 0.5, 1.0, 1.5]) and np.all(np.isfinite(probes.values))
     if name == "rigid_conductor":
         assert summary["dofs"] == _vertices(build_problem(cfg).mesh)
         assert "u" not in sec and "cauchy_stress_norm" not in sec
@@ -250,9 +233,9 @@ def test_scene_runs_a_few_steps(name, shared_tmp):
     if name == "mechanical_driven":
         # patch at ϑ_core: the probes stay within 1 % of the 53 K thermal load of the full
         # scene, which heats the stratum corneum probe by > 10 K in the same 1.5 s
-        assert np.abs(rows[:, 1:]).max() < 0.5
+        assert np.abs(probes.values).max() < 0.5
     else:
-        assert rows[-1, 1] > 10.0
+        assert probes.values[-1, 0] > 10.0
     # figures written by the run itself
     for png in (["probes.png"] + [f"section_t{t_end:g}.png"]):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", png
@@ -267,14 +250,15 @@ def test_isothermal_mechanics_scene_runs(shared_tmp):
     assert summary["status"] == "completed"
     snap = summary["snapshots"]["1"]
     assert snap["max_cauchy_stress_norm"] > 0 and "max_temperature_C" not in snap
-    sec = _load_section(out / "section_t1.npz")
+    sec = RunDirectory(out).section(1.0)
     assert "temperature_C" not in sec and "green_strain_norm" in sec
     assert not (out / "probes.png").exists()
     assert (out / "section_t1.png").is_file()
 
 
 def _probe_curves(path):
-    return np.loadtxt(path / "probes.csv", delimiter=",", skiprows=1, ndmin=2)
+    p = RunDirectory(path).probes()
+    return np.column_stack([p.t, p.values])
 
 
 def test_rigid_conductor_agrees_with_thermally_driven(shared_tmp):
