@@ -4,6 +4,12 @@ Units are those of the model specification: mm, s, N, and temperatures in °C in
 YAML file.  Every temperature is converted to kelvin here, at the boundary; the
 dataclasses hold kelvin only (fields named ``T_*``).
 
+Each key is declared once, as a dataclass field made by :func:`param`: its default,
+unit, allowed values, check and meaning live in the field's metadata.  One generic
+reader walks those fields; defaults that depend on other keys are sentinels (``None``,
+``"auto"``) resolved, with the checks between keys, by the rules in :data:`RULES`.
+``docs/config.md`` is generated from the same metadata (:mod:`skin_fenicsx.config_doc`).
+
 Errors are :class:`ConfigError` with one message naming the file, the key path and the
 offending value.  Unknown keys are errors, with a close-match suggestion.
 """
@@ -12,16 +18,21 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field, fields, replace
+import types
+import typing
+from dataclasses import MISSING, Field, dataclass, field, fields, is_dataclass, replace
+from functools import lru_cache
 from pathlib import Path
-from typing import Any, Mapping
+from types import SimpleNamespace
+from typing import Any, Callable, Mapping, NamedTuple
 
 import yaml
 
 __all__ = [
     "ConfigError", "Layer", "Blood", "Surface", "Boundary", "MeshSpec", "Indenter", "Physics",
     "TimeSpec", "SolverSpec", "OutputSpec", "Config", "load_config", "config_from_dict",
-    "KELVIN", "PAPER_LAYERS",
+    "KELVIN", "PAPER_LAYERS", "PAPER_CELLS", "OTHER_LAYER_CELLS", "Check", "param",
+    "temperature", "config_keys", "key_kind", "RULES", "CELSIUS",
 ]
 
 KELVIN = 273.15
@@ -39,174 +50,313 @@ PAPER_LAYERS: dict[str, dict[str, float]] = {
     "subcutaneous_fat": dict(thickness=4.4, E=0.0102, nu=0.48, rho=971e-9, k0=0.185,
                              c=2700e3, omega_b=0.00125, q_met=368.1e-6, alpha=1e-4),
 }
+#: Default ``cells`` (elements through the thickness) of the paper's layers ...
+PAPER_CELLS: dict[str, int] = dict(stratum_corneum=2, viable_epidermis=4, dermis=10,
+                                   subcutaneous_fat=20)
+#: ... and of a layer with any other name.
+OTHER_LAYER_CELLS = 4
 
 
 class ConfigError(ValueError):
     """A configuration that cannot be run; the message names file, key and value."""
 
 
+# ------------------------------------------------------------------ declaring keys
+class Check(NamedTuple):
+    """A test a value must pass, and the error text when it fails."""
+    test: Callable[[Any], bool]
+    why: str
+
+
+POSITIVE = Check(lambda v: v > 0, "must be positive")
+POSITIVE_COUNT = Check(lambda v: v > 0, "must be a positive integer")
+NON_NEGATIVE = Check(lambda v: v >= 0, "must not be negative")
+CELSIUS = "°C"  # the unit of a temperature key; its field holds kelvin (+ KELVIN)
+
+
+def param(default: Any = MISSING, *, unit: str = "", help: str = "",
+          check: Check | None = None, choices: tuple[str, ...] | None = None,
+          resolves: str | None = None) -> Any:
+    """A record field that is a config key, declared once.
+
+    Parameters
+    ----------
+    default
+        The value when the key is absent (omitted: the key has no plain default).
+        For a temperature (``unit="°C"``) this is in kelvin, as the field stores it.
+    unit
+        The unit of the value in the YAML file.
+    help
+        What the key means (one line of the generated reference).
+    check
+        A test the given value must pass, with its error text.
+    choices
+        The allowed values of a string key.
+    resolves
+        What an absent key resolves to when that depends on other values: for a
+        sentinel default (``None``, ``"auto"``) by a rule of :data:`RULES`, for a layer
+        key by the layer's name.
+
+    Returns
+    -------
+    dataclasses.Field
+        The field, with everything above in its ``metadata``.
+    """
+    meta = dict(unit=unit, help=help, check=check, choices=choices, resolves=resolves)
+    return field(default=default, metadata=meta)
+
+
+def temperature(default_C: float | None, help: str, resolves: str | None = None) -> Any:
+    """A temperature key: °C in the file, kelvin in the record; not at or below 0 K.
+
+    Parameters
+    ----------
+    default_C
+        The default in °C, or ``None`` for a sentinel resolved by a rule.
+    help
+        What the temperature is.
+    resolves
+        For ``default_C=None``: what it resolves to.
+
+    Returns
+    -------
+    dataclasses.Field
+        A :func:`param` field with unit ``"°C"`` and the default in kelvin.
+    """
+    default = None if default_C is None else default_C + KELVIN
+    return param(default, unit=CELSIUS, help=help, resolves=resolves)
+
+
+def _internal(**kw) -> Any:
+    """A record field that is not a config key."""
+    return field(metadata=dict(internal=True), **kw)
+
+
 # --------------------------------------------------------------------------- records
+_TABLE_1 = "Table 1 by name (below); required for other names"
+
+
 @dataclass(frozen=True)
 class Layer:
     """One tissue layer: a cell tag and a material record (top to bottom order)."""
-    name: str
-    thickness: float  # mm
-    cells: int  # elements through the thickness
-    E: float  # N/mm²
-    nu: float
-    rho: float  # kg/mm³
-    k0: float  # N/(s K), referential conductivity
-    c: float  # N mm/(kg K)
-    omega_b: float  # 1/s, volumetric blood perfusion rate
-    q_met: float  # N/(mm² s), metabolic supply per current volume
-    alpha: float  # 1/K, thermal expansion
+    name: str = param(help="layer name; the paper's names (see below) take Table 1's values")
+    thickness: float = param(unit="mm", check=POSITIVE, help="thickness", resolves=_TABLE_1)
+    cells: int = param(check=POSITIVE_COUNT, help="elements through the thickness",
+                       resolves=f"by name (below); {OTHER_LAYER_CELLS} for other names")
+    E: float = param(unit="N/mm²", check=POSITIVE, help="Young's modulus", resolves=_TABLE_1)
+    nu: float = param(check=Check(lambda v: -1.0 < v < 0.5,
+                                  "Poisson's ratio must lie in (-1, 0.5)"),
+                      help="Poisson's ratio", resolves=_TABLE_1)
+    rho: float = param(unit="kg/mm³", check=POSITIVE, help="mass density", resolves=_TABLE_1)
+    k0: float = param(unit="N/(s K)", check=POSITIVE,
+                      help="referential conductivity", resolves=_TABLE_1)
+    c: float = param(unit="N mm/(kg K)", check=POSITIVE,
+                     help="specific heat capacity", resolves=_TABLE_1)
+    omega_b: float = param(unit="1/s", check=NON_NEGATIVE,
+                           help="volumetric blood perfusion rate", resolves=_TABLE_1)
+    q_met: float = param(unit="N/(mm² s)", check=NON_NEGATIVE,
+                         help="metabolic supply per current volume", resolves=_TABLE_1)
+    alpha: float = param(unit="1/K", check=NON_NEGATIVE,
+                         help="thermal expansion coefficient", resolves=_TABLE_1)
 
 
 @dataclass(frozen=True)
 class Blood:
-    rho: float = 1060e-9  # kg/mm³
-    c: float = 3770e3  # N mm/(kg K)
-    T_art: float = 37.0 + KELVIN  # K
+    """Arterial blood of the Pennes perfusion term."""
+    rho: float = param(1060e-9, unit="kg/mm³", check=POSITIVE, help="blood density")
+    c: float = param(3770e3, unit="N mm/(kg K)", check=POSITIVE,
+                     help="blood specific heat capacity")
+    T_art: float = temperature(37.0, "arterial blood temperature")
 
 
 @dataclass(frozen=True)
 class Surface:
-    h: float = 0.008  # N/(mm s K)
-    T_ext: float = 25.0 + KELVIN  # K
+    """Newton cooling of the free part of the top face."""
+    h: float = param(0.008, unit="N/(mm s K)", check=NON_NEGATIVE,
+                     help="heat transfer coefficient")
+    T_ext: float = temperature(25.0, "ambient temperature")
 
 
 @dataclass(frozen=True)
 class MeshSpec:
     """The layered quarter block and how it is meshed (see geometry.py)."""
-    cell_type: str = "hexahedron"  # or "tetrahedron"
-    length: float = 12.0  # mm, x extent of the quarter
-    width: float = 12.0  # mm, y extent
-    patch_cells: int = 2  # cells across the indenter patch (each direction)
-    outer_cells: int = 22  # cells from the patch edge to the lateral face
-    outer_progression: float = 1.0  # geometric growth of outer cells away from the patch
-    file: str | None = None  # read this .msh instead of building one
+    cell_type: str = param("hexahedron", choices=("hexahedron", "tetrahedron"),
+                           help="cell shape")
+    length: float = param(12.0, unit="mm", check=POSITIVE, help="x extent of the quarter block")
+    width: float = param(12.0, unit="mm", check=POSITIVE, help="y extent of the quarter block")
+    patch_cells: int = param(2, check=POSITIVE_COUNT,
+                             help="cells across the indenter patch (each direction)")
+    outer_cells: int = param(22, check=POSITIVE_COUNT,
+                             help="cells from the patch edge to the lateral face")
+    outer_progression: float = param(1.0, check=Check(lambda v: 0.5 <= v <= 2.0,
+                                                      "must lie in [0.5, 2]"),
+                                     help="geometric growth of outer cells away from the patch")
+    file: str | None = param(None, resolves="none: the block is built by gmsh",
+                             help="read this .msh file instead (relative to the config file)")
 
 
 @dataclass(frozen=True)
 class Indenter:
     """The hot rigid flat indenter (quarter: a square patch at the origin corner)."""
-    half_width: float = 1.0  # mm
-    depth: float = 3.0  # mm, maximal indentation
-    t_press: float = 25.0  # s, end of stage I
-    t_release: float = 50.0  # s, end of stage II
-    T_press: float = 90.0 + KELVIN  # K, patch temperature in stage I
-    T_release: float = 37.0 + KELVIN  # K, patch temperature in stage II
+    half_width: float = param(1.0, unit="mm", check=POSITIVE, help="half width of the patch")
+    depth: float = param(3.0, unit="mm", check=NON_NEGATIVE, help="maximal indentation")
+    t_press: float = param(25.0, unit="s", check=POSITIVE,
+                           help="end of stage I (pressing in, linear in time)")
+    t_release: float = param(50.0, unit="s",
+                             help="end of stage II (release, linear in time)")
+    T_press: float = temperature(90.0, "patch temperature in stage I")
+    T_release: float = temperature(37.0, "patch temperature in stage II")
 
 
 @dataclass(frozen=True)
 class Boundary:
-    """Which boundary conditions act (defaults: the paper's indenter scene).
-
-    top: where the indenter's prescribed u_z and ϑ act: ``patch`` (the indenter),
-         ``whole`` (the entire top face, for 1D checks) or ``none`` (top is free).
-    lateral: ``confined`` (u_x = u_y = 0 on x = L and y = W, the paper) or ``free``.
-    bottom: ``fixed`` (u = 0) or ``sliding`` (u_z = 0 only).
-    bottom_temperature: ``core`` (ϑ = ϑ_core) or ``insulated``.
-    cooling: Newton cooling on the free part of the top face.
-    """
-    top: str = "patch"
-    lateral: str = "confined"
-    bottom: str = "fixed"
-    bottom_temperature: str = "core"
-    cooling: bool = True
+    """Which boundary conditions act (defaults: the paper's indenter scene)."""
+    top: str = param("patch", choices=("patch", "whole", "none"),
+                     help="where the indenter's u_z and ϑ act: the indenter patch, the "
+                          "whole top face (1D checks), or nowhere (top free)")
+    lateral: str = param("confined", choices=("confined", "free"),
+                         help="confined: u_x = u_y = 0 on x = L and y = W (the paper)")
+    bottom: str = param("fixed", choices=("fixed", "sliding"),
+                        help="fixed: u = 0; sliding: u_z = 0 only")
+    bottom_temperature: str = param("core", choices=("core", "insulated"),
+                                    help="core: ϑ = ϑ_core on the bottom; insulated: no flux")
+    cooling: bool = param(True, help="Newton cooling on the free part of the top face")
 
 
 @dataclass(frozen=True)
 class Physics:
     """Which terms of the model a scene uses; defaults are the full model."""
-    mechanics: bool = True
-    temperature: bool = True
-    thermoelastic_heating: bool = True
-    duhamel_pullback: bool = True
-    perfusion: bool = True
-    metabolism: bool = True
-    area_ratio: str = "nanson"  # or "none"
-    # "standard": P1/Q1 displacement, Ψ(F); "fbar": Ψ(F̄), F̄ = (J̄/J)^(1/3) F with J̄ an
-    # average of J (an extra field: cell mean on hexahedra, nodal average on tetrahedra),
-    # against volumetric locking as ν -> 0.5 (see skin_fenicsx/weakform.py)
-    volumetric: str = "standard"
-    lumped_capacity: bool = False  # capacity term c_F ϑ̇ by the vertex rule (diagonal)
+    mechanics: bool = param(True, help="solve for the displacement u")
+    temperature: bool = param(True, help="solve for the temperature ϑ")
+    thermoelastic_heating: bool = param(True, help="thermoelastic heating H_e")
+    duhamel_pullback: bool = param(True, help="Duhamel heat flux pulled back with C⁻¹")
+    perfusion: bool = param(True, help="Pennes perfusion supply")
+    metabolism: bool = param(True, help="metabolic heat supply")
+    area_ratio: str = param("nanson", choices=("none", "nanson"),
+                            help="area ratio of the cooling flux on the deformed top face")
+    volumetric: str = param("standard", choices=("standard", "fbar"),
+                            help="standard: Ψ(F); fbar: Ψ(F̄), F̄ = (J̄/J)^(1/3) F with J̄ an "
+                                 "average of J (cell mean on hexahedra, nodal average on "
+                                 "tetrahedra), against volumetric locking as ν → 0.5")
+    lumped_capacity: bool = param(False,
+                                  help="capacity term c_F ϑ̇ by the vertex rule (diagonal)")
 
 
 @dataclass(frozen=True)
 class TimeSpec:
-    t_end: float = 50.0
-    dt_max: float = 0.5
-    dt_initial: float = 0.5
-    dt_min: float = 1e-4
-    max_cutbacks: int = 10  # consecutive cutbacks before the run stops
-    growth: float = 1.5  # dt growth after an easy step
-    easy_newton: int = 4  # a step with at most this many Newton iterations is easy
-    predictor: bool = True  # linear extrapolation of the state as Newton's initial guess
+    """Adaptive backward-Euler time stepping with cutback."""
+    t_end: float | None = param(None, unit="s", check=POSITIVE, resolves="`indenter.t_release`",
+                                help="end time")
+    dt_max: float = param(0.5, unit="s", check=POSITIVE, help="largest time step")
+    dt_initial: float | None = param(None, unit="s", check=POSITIVE, resolves="`time.dt_max`",
+                                     help="first time step")
+    dt_min: float = param(1e-4, unit="s", check=POSITIVE,
+                          help="smallest time step before the run stops")
+    max_cutbacks: int = param(10, check=NON_NEGATIVE,
+                              help="consecutive cutbacks before the run stops")
+    growth: float = param(1.5, check=Check(lambda v: v >= 1.0, "must be >= 1"),
+                          help="time step growth factor after an easy step")
+    easy_newton: int = param(4, check=POSITIVE,
+                             help="a step with at most this many Newton iterations is easy")
+    predictor: bool = param(True, help="linear extrapolation of the state as Newton's "
+                                       "initial guess")
+
+
+_MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
 
 
 @dataclass(frozen=True)
 class SolverSpec:
     """Newton and linear solver settings (stacks: see skin_fenicsx/linsolve.py)."""
-    # "mumps" or "fieldsplit"; a config file's default is "auto", resolved when it is read:
-    # fieldsplit (direct blocks) for coupled u-ϑ problems, mumps otherwise (see
-    # docs/performance.md: the fastest stack at the paper's resolution)
-    linear: str = "mumps"
-    quadrature_degree: int = 2
-    rtol: float = 1e-8  # Newton: per field, relative to the first residual
-    atol_u: float = 1e-8  # N
-    atol_T: float = 1e-11  # N mm/s
-    max_it: int = 15
-    linesearch: str = "basic"  # petsc SNES line search: basic, bt, l2
-    ksp_rtol: float = 1e-6  # Krylov stacks: relative, true residual
-    monitor: bool = False
-    # keep LU factors / AMG set-up across Newton iterations and steps (the default: the
-    # fastest stack measured at the paper's resolution, see docs/performance.md)
-    reuse: bool = True
-    # when to rebuild the kept preconditioner: "cost" (a linear solve took longer than the
-    # mean cost per solve since the last rebuild, that rebuild included) or "its" (a solve
-    # needed more than refresh_its iterations)
-    refresh: str = "cost"
-    # fieldsplit stack: "amg" (GAMG on u, BoomerAMG on ϑ) or "direct" (MUMPS on each
-    # block: LDLᵀ of the symmetric u block, LU of the ϑ block; ϑ first)
-    blocks: str = "direct"
-    refresh_its: int = 10  # rebuild the kept preconditioner after a solve needing more
-    lag_jacobian: bool = False  # with reuse: keep the Jacobian too (modified Newton)
-    lag_rate: float = 0.5  # ... refreshed when a residual falls by less than this factor
-    ew: bool = False  # Eisenstat-Walker forcing terms (Krylov stacks only)
-    ksp_max_it: int = 200
-    mumps_ordering: str = "auto"  # auto, amd, scotch, pord, metis, ptscotch, parmetis
-    mumps_blr: float = 0.0  # > 0: block low-rank MUMPS factors at this accuracy (with reuse)
+    linear: str = param("auto", choices=("auto", "mumps", "fieldsplit"),
+                        resolves="fieldsplit for coupled u-ϑ scenes (mechanics and "
+                                 "temperature, volumetric standard, mumps_blr 0, no "
+                                 "lag_jacobian), mumps otherwise; a record built in code "
+                                 "without a scene takes mumps",
+                        help="linear solver stack (docs/performance.md)")
+    quadrature_degree: int = param(2, check=Check(lambda v: 1 <= v <= 8, "must lie in 1..8"),
+                                   help="quadrature degree of the forms")
+    rtol: float = param(1e-8, check=POSITIVE,
+                        help="Newton: per field, relative to the first residual")
+    atol_u: float = param(1e-8, unit="N", check=POSITIVE,
+                          help="Newton: absolute tolerance of the displacement residual")
+    atol_T: float = param(1e-11, unit="N mm/s", check=POSITIVE,
+                          help="Newton: absolute tolerance of the temperature residual")
+    max_it: int = param(15, check=POSITIVE, help="Newton iterations before a cutback")
+    linesearch: str = param("basic", choices=("basic", "bt", "l2", "cp"),
+                            help="PETSc SNES line search")
+    ksp_rtol: float = param(1e-6, check=POSITIVE,
+                            help="Krylov stacks: relative tolerance of the true residual")
+    monitor: bool = param(False, help="print the Newton and linear iterations")
+    reuse: bool = param(True, help="keep LU factors / AMG set-up across Newton iterations "
+                                   "and steps")
+    refresh: str = param("cost", choices=("cost", "its"),
+                         help="when to rebuild the kept preconditioner: cost (a solve took "
+                              "longer than the mean cost per solve since the last rebuild, "
+                              "that rebuild included) or its (more than refresh_its "
+                              "iterations)")
+    blocks: str = param("direct", choices=("amg", "direct"),
+                        help="fieldsplit stack: amg (GAMG on u, BoomerAMG on ϑ) or direct "
+                             "(MUMPS on each block, ϑ first)")
+    refresh_its: int = param(10, check=POSITIVE,
+                             help="with refresh: its, rebuild after a solve needing more")
+    lag_jacobian: bool = param(False, help="with reuse: keep the Jacobian too "
+                                           "(modified Newton)")
+    lag_rate: float = param(0.5, check=Check(lambda v: 0 < v < 1, "must lie in (0, 1)"),
+                            help="modified Newton: refresh when a residual falls by less "
+                                 "than this factor")
+    ew: bool = param(False, help="Eisenstat-Walker forcing terms (Krylov stacks only)")
+    ksp_max_it: int = param(200, check=POSITIVE, help="Krylov iterations per solve")
+    mumps_ordering: str = param("auto", choices=_MUMPS_ORDERINGS,
+                                help="MUMPS fill-reducing ordering")
+    mumps_blr: float = param(0.0, check=Check(lambda v: 0 <= v < 1, "must lie in [0, 1)"),
+                             help="> 0: block low-rank MUMPS factors at this accuracy "
+                                  "(with reuse)")
+
+    def __post_init__(self):
+        if self.linear == "auto":  # no scene to choose by: see the resolves text above
+            object.__setattr__(self, "linear", "mumps")
 
 
 @dataclass(frozen=True)
 class OutputSpec:
-    fields_at: tuple[float, ...] = (25.0, 50.0)  # s, XDMF snapshots
-    xdmf_every: int = 0  # also every N steps (0: never)
-    probe_depths: tuple[float, ...] | None = None  # mm below the top; None: layer centres
-    checkpoint_every: int = 10
+    """What a run writes besides probes.csv and summary.json."""
+    fields_at: tuple[float, ...] | None = param(
+        None, unit="s", resolves="[`indenter.t_press`, `time.t_end`]",
+        help="times of the XDMF snapshots, within [0, `time.t_end`]")
+    xdmf_every: int = param(0, check=NON_NEGATIVE, help="also a snapshot every N steps "
+                                                        "(0: never)")
+    probe_depths: tuple[float, ...] | None = param(
+        None, unit="mm", resolves="none: the centre of each layer",
+        help="depths below the top of the probes on the line A-B, within the block")
+    checkpoint_every: int = param(10, check=NON_NEGATIVE,
+                                  help="a checkpoint every N steps (0: never)")
 
 
 @dataclass(frozen=True)
 class Config:
-    name: str
-    layers: tuple[Layer, ...]
-    blood: Blood
-    surface: Surface
-    mesh: MeshSpec
-    indenter: Indenter
-    physics: Physics
-    time: TimeSpec
-    solver: SolverSpec
-    output: OutputSpec
-    boundary: Boundary = Boundary()
-    T_core: float = 37.0 + KELVIN  # K, core temperature = reference ϑ0
-    T_initial: float = 37.0 + KELVIN  # K, initial temperature (default: T_core)
-    source: str = "<dict>"
-    raw: Mapping[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    """One scene: the top-level keys and one record per section."""
+    name: str = param(resolves="the config file's name without `.yaml` (`scene` for a dict)",
+                      help="scene name")
+    layers: tuple[Layer, ...] = param(resolves="the paper's four layers",
+                                      help="tissue layers, top to bottom")
+    blood: Blood = param(help="arterial blood")
+    surface: Surface = param(help="the free top face")
+    mesh: MeshSpec = param(help="the block and its mesh")
+    indenter: Indenter = param(help="the indenter and its two stages")
+    physics: Physics = param(help="the terms of the model")
+    time: TimeSpec = param(help="time stepping")
+    solver: SolverSpec = param(help="Newton and linear solvers")
+    output: OutputSpec = param(help="snapshots, probes and checkpoints")
+    boundary: Boundary = param(Boundary(), help="boundary conditions")
+    T_core: float = temperature(37.0, "core temperature = reference temperature ϑ0")
+    T_initial: float | None = temperature(None, "initial temperature", resolves="`T_core`")
+    source: str = _internal(default="<dict>")
+    raw: Mapping[str, Any] = _internal(default_factory=dict, compare=False, repr=False)
 
     @property
     def thickness(self) -> float:
+        """Block thickness: the sum of the layer thicknesses, in mm."""
         return sum(layer.thickness for layer in self.layers)
 
     @property
@@ -221,13 +371,82 @@ class Config:
         return tuple(out)
 
     def with_changes(self, **sections) -> "Config":
-        """A copy with whole sections or top-level values replaced."""
+        """A copy with whole sections or top-level values replaced.
+
+        Parameters
+        ----------
+        **sections
+            Field names of :class:`Config` and their new values.
+
+        Returns
+        -------
+        Config
+            The changed copy (not validated again).
+        """
         return replace(self, **sections)
 
 
-# ------------------------------------------------------------------------ validation
+# ------------------------------------------------------------------ key metadata
+_FLOATS = "floats"  # the kind of a list of numbers
+_NONE = type(None)
+
+
+@lru_cache(maxsize=None)
+def _hints(cls) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def config_keys(cls) -> list[Field]:
+    """The fields of a record that are config keys, in declaration order.
+
+    Parameters
+    ----------
+    cls
+        A record class of this module (:class:`Config`, :class:`Layer`, a section).
+
+    Returns
+    -------
+    list of dataclasses.Field
+        Its fields, without the internal ones (``source``, ``raw``).
+    """
+    return [f for f in fields(cls) if not f.metadata.get("internal")]
+
+
+def key_kind(cls, name: str) -> Any:
+    """How a key's value is read.
+
+    Parameters
+    ----------
+    cls
+        The record class.
+    name
+        The field name.
+
+    Returns
+    -------
+    type or str
+        ``float``, ``int``, ``bool``, ``str`` or a record class (the field's type
+        without ``None``); ``"floats"`` for a tuple of numbers, ``tuple`` for layers.
+    """
+    hint = _hints(cls)[name]
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        hint = next(a for a in typing.get_args(hint) if a is not _NONE)
+    if typing.get_origin(hint) is tuple:
+        return _FLOATS if typing.get_args(hint)[0] is float else tuple
+    return hint
+
+
+def _defaults(cls) -> dict[str, Any]:
+    return {f.name: f.default for f in fields(cls) if f.default is not MISSING}
+
+
+# ------------------------------------------------------------------------- reading
+def _fail(source: str, key: str, value: Any, why: str):
+    raise ConfigError(f"{source}: {key} = {value!r}: {why}")
+
+
 class _Reader:
-    """Reads one mapping of the YAML tree, naming file and key path in every error."""
+    """One mapping of the YAML tree, naming file and key path in every error."""
 
     def __init__(self, source: str, path: str, data: Any):
         self.source, self.path = source, path
@@ -236,28 +455,15 @@ class _Reader:
         if not isinstance(data, Mapping):
             self.fail(path, data, "expected a mapping")
         self.data = dict(data)
-        self.used: set[str] = set()
 
     def fail(self, key: str, value: Any, why: str):
-        raise ConfigError(f"{self.source}: {key} = {value!r}: {why}")
+        _fail(self.source, key, value, why)
 
     def key(self, name: str) -> str:
         return f"{self.path}.{name}" if self.path else name
 
-    def get(self, name, kind, default=None, required=False, check=None, why=""):
-        self.used.add(name)
-        if name not in self.data:
-            if required:
-                self.fail(self.key(name), None, "required key is missing")
-            return default
-        value = self.data[name]
-        value = _coerce(self, self.key(name), value, kind)
-        if check is not None and not check(value):
-            self.fail(self.key(name), value, why)
-        return value
-
-    def finish(self, allowed=None):
-        known = set(allowed) if allowed is not None else self.used
+    def finish(self, known):
+        """Refuse the keys not in ``known``, suggesting the closest known one."""
         for k in self.data:
             if k not in known:
                 hint = difflib.get_close_matches(str(k), sorted(known), n=1)
@@ -266,51 +472,85 @@ class _Reader:
                 self.fail(self.key(str(k)), self.data[k], "unknown key" + extra)
 
 
-def _coerce(r: _Reader, key: str, value: Any, kind):
-    if kind is float:
-        if isinstance(value, str):  # YAML 1.1 reads 1e-6 (no dot) as a string
-            try:
-                value = float(value)
-            except ValueError:
-                r.fail(key, value, "expected a number")
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+def _as_float(r: _Reader, key: str, value: Any) -> float:
+    if isinstance(value, str):  # YAML 1.1 reads 1e-6 (no dot) as a string
+        try:
+            value = float(value)
+        except ValueError:
             r.fail(key, value, "expected a number")
-        value = float(value)
-        if not math.isfinite(value):
-            r.fail(key, value, "expected a finite number")
-        return value
-    if kind is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            r.fail(key, value, "expected an integer")
-        return value
-    if kind is bool:
-        if not isinstance(value, bool):
-            r.fail(key, value, "expected true or false")
-        return value
-    if kind is str:
-        if not isinstance(value, str):
-            r.fail(key, value, "expected a string")
-        return value
-    if kind == "floats":
-        if not isinstance(value, (list, tuple)):
-            r.fail(key, value, "expected a list of numbers")
-        return tuple(_coerce(r, f"{key}[{i}]", v, float) for i, v in enumerate(value))
-    raise TypeError(kind)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        r.fail(key, value, "expected a number")
+    value = float(value)
+    if not math.isfinite(value):
+        r.fail(key, value, "expected a finite number")
+    return value
 
 
-def _positive(x):
-    return x > 0
+def _as_int(r: _Reader, key: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        r.fail(key, value, "expected an integer")
+    return value
 
 
-_MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
+def _as_bool(r: _Reader, key: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        r.fail(key, value, "expected true or false")
+    return value
 
 
-def _temperature(r: _Reader, name: str, default_c: float) -> float:
-    """A temperature given in °C; returned in K, refused below absolute zero."""
-    value = r.get(name, float, default_c)
-    if value <= -KELVIN:
-        r.fail(r.key(name), value, "temperature in °C is at or below absolute zero (-273.15)")
-    return value + KELVIN
+def _as_str(r: _Reader, key: str, value: Any) -> str:
+    if not isinstance(value, str):
+        r.fail(key, value, "expected a string")
+    return value
+
+
+def _as_floats(r: _Reader, key: str, value: Any) -> tuple[float, ...]:
+    if not isinstance(value, (list, tuple)):
+        r.fail(key, value, "expected a list of numbers")
+    return tuple(_as_float(r, f"{key}[{i}]", v) for i, v in enumerate(value))
+
+
+_COERCE = {float: _as_float, int: _as_int, bool: _as_bool, str: _as_str, _FLOATS: _as_floats}
+
+
+def _check(r: _Reader, key: str, value: Any, meta: Mapping[str, Any]):
+    """Refuse a given value that its field's metadata does not allow."""
+    if meta["unit"] == CELSIUS and value <= -KELVIN:
+        r.fail(key, value, "temperature in °C is at or below absolute zero (-273.15)")
+    if meta["choices"] and value not in meta["choices"]:
+        r.fail(key, value, "must be one of " + ", ".join(meta["choices"]))
+    if meta["check"] is not None and not meta["check"].test(value):
+        r.fail(key, value, meta["check"].why)
+
+
+def _read_value(r: _Reader, cls, f: Field, default: Any) -> Any:
+    """Key ``f`` of mapping ``r``: coerced, checked, °C -> K; ``default`` if absent."""
+    if f.name not in r.data:
+        if default is MISSING:
+            r.fail(r.key(f.name), None, "required key is missing")
+        return default
+    key = r.key(f.name)
+    value = _COERCE[key_kind(cls, f.name)](r, key, r.data[f.name])
+    _check(r, key, value, f.metadata)
+    return value + KELVIN if f.metadata["unit"] == CELSIUS else value
+
+
+def _read_record(r: _Reader, cls, defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """Every key of record ``cls`` from mapping ``r`` (absent: ``defaults``)."""
+    keys = config_keys(cls)
+    values = {f.name: _read_value(r, cls, f, defaults.get(f.name, MISSING)) for f in keys}
+    r.finish({f.name for f in keys})
+    return values
+
+
+def _read_layer(r: _Reader, names: set[str]) -> Layer:
+    name = _read_value(r, Layer, fields(Layer)[0], MISSING)
+    if name in names:
+        r.fail(r.key("name"), name, "duplicate layer name")
+    names.add(name)
+    defaults = dict(PAPER_LAYERS.get(name, {}), name=name,
+                    cells=PAPER_CELLS.get(name, OTHER_LAYER_CELLS))
+    return Layer(**_read_record(r, Layer, defaults))
 
 
 def _read_layers(source: str, data: Any) -> tuple[Layer, ...]:
@@ -318,237 +558,209 @@ def _read_layers(source: str, data: Any) -> tuple[Layer, ...]:
         data = [dict(name=n) for n in PAPER_LAYERS]
     if not isinstance(data, list) or not data:
         raise ConfigError(f"{source}: layers = {data!r}: expected a non-empty list of layers")
-    default_cells = dict(stratum_corneum=2, viable_epidermis=4, dermis=10, subcutaneous_fat=20)
-    layers, names = [], set()
-    for i, item in enumerate(data):
-        r = _Reader(source, f"layers[{i}]", item)
-        name = r.get("name", str, required=True)
-        if name in names:
-            r.fail(r.key("name"), name, "duplicate layer name")
-        names.add(name)
-        base = PAPER_LAYERS.get(name, {})
-        req = not base
+    names: set[str] = set()
+    return tuple(_read_layer(_Reader(source, f"layers[{i}]", item), names)
+                 for i, item in enumerate(data))
 
-        def num(key, check=_positive, why="must be positive"):
-            return r.get(key, float, base.get(key), required=req, check=check, why=why)
 
-        layer = Layer(
-            name=name,
-            thickness=num("thickness"),
-            cells=r.get("cells", int, default_cells.get(name, 4), check=_positive,
-                        why="must be a positive integer"),
-            E=num("E"),
-            nu=r.get("nu", float, base.get("nu"), required=req,
-                     check=lambda v: -1.0 < v < 0.5, why="Poisson's ratio must lie in (-1, 0.5)"),
-            rho=num("rho"),
-            k0=num("k0"),
-            c=num("c"),
-            omega_b=num("omega_b", lambda v: v >= 0, "must not be negative"),
-            q_met=num("q_met", lambda v: v >= 0, "must not be negative"),
-            alpha=num("alpha", lambda v: v >= 0, "must not be negative"),
-        )
-        r.finish()
-        layers.append(layer)
-    return tuple(layers)
+def _is_value(f: Field) -> bool:
+    """Whether a field of :class:`Config` is a top-level value (not layers, not a section)."""
+    return f.name != "layers" and not is_dataclass(key_kind(Config, f.name))
+
+
+def _read_tree(top: _Reader) -> SimpleNamespace:
+    """The top-level values, then the layers and one namespace per section."""
+    tree = SimpleNamespace()
+    for f in sorted(config_keys(Config), key=lambda f: not _is_value(f)):
+        kind = key_kind(Config, f.name)
+        if f.name == "layers":
+            value = _read_layers(top.source, top.data.get(f.name))
+        elif is_dataclass(kind):
+            section = _Reader(top.source, f.name, top.data.get(f.name))
+            value = SimpleNamespace(**_read_record(section, kind, _defaults(kind)))
+        else:
+            value = _read_value(top, Config, f, None if f.default is MISSING else f.default)
+        setattr(tree, f.name, value)
+    top.finish(set(vars(tree)))
+    return tree
+
+
+# ------------------------------------------------------------------ cross-field rules
+def _rule_fail(c: SimpleNamespace, key: str, value: Any, why: str):
+    _fail(c.source, key, value, why)
+
+
+def _top_defaults(c: SimpleNamespace):
+    """`name` defaults to the config file's name without .yaml ('scene' for a dict);
+    `T_initial` to `T_core`."""
+    if c.name is None:
+        c.name = Path(c.source).stem if c.source != "<dict>" else "scene"
+    if c.T_initial is None:
+        c.T_initial = c.T_core
+
+
+def _mesh_file(c: SimpleNamespace):
+    """`mesh.file` must exist; a relative path is taken relative to the config file."""
+    if c.mesh.file is None:
+        return
+    path = Path(c.mesh.file)
+    if not path.is_absolute() and c.source != "<dict>":
+        path = Path(c.source).parent / path
+    if not path.is_file():
+        _rule_fail(c, "mesh.file", c.mesh.file, f"mesh file does not exist ({path})")
+    c.mesh.file = str(path)
+
+
+def _indenter(c: SimpleNamespace):
+    """`indenter.t_release` > `indenter.t_press`; the patch fits in the quarter block;
+    with mechanics and a loaded top, `indenter.depth` < the block thickness (the sum
+    of the layer thicknesses)."""
+    ind, mesh = c.indenter, c.mesh
+    if ind.t_release <= ind.t_press:
+        _rule_fail(c, "indenter.t_release", ind.t_release,
+                   f"stage II must end after stage I (t_press = {ind.t_press})")
+    if ind.half_width >= min(mesh.length, mesh.width):
+        _rule_fail(c, "indenter.half_width", ind.half_width,
+                   f"patch does not fit in the {mesh.length} x {mesh.width} mm quarter block")
+    thickness = sum(layer.thickness for layer in c.layers)
+    if c.physics.mechanics and c.boundary.top != "none" and ind.depth >= thickness:
+        _rule_fail(c, "indenter.depth", ind.depth,
+                   f"must be less than the block thickness ({thickness:g} mm, the sum of "
+                   "the layer thicknesses)")
+
+
+def _physics(c: SimpleNamespace):
+    """At least one of `physics.mechanics` and `physics.temperature`; `physics.volumetric:
+    fbar` needs mechanics; `physics.lumped_capacity` needs temperature."""
+    p = c.physics
+    if not (p.mechanics or p.temperature):
+        _rule_fail(c, "physics", dict(c.raw.get("physics") or {}),
+                   "at least one of mechanics and temperature must be on")
+    if p.volumetric == "fbar" and not p.mechanics:
+        _rule_fail(c, "physics.volumetric", p.volumetric, "F-bar needs physics.mechanics: true")
+    if p.lumped_capacity and not p.temperature:
+        _rule_fail(c, "physics.lumped_capacity", True, "needs physics.temperature: true")
+
+
+def _time(c: SimpleNamespace):
+    """`time.t_end` defaults to `indenter.t_release`, `time.dt_initial` to `time.dt_max`;
+    `time.dt_min` <= `time.dt_max`."""
+    t = c.time
+    if t.t_end is None:
+        t.t_end = c.indenter.t_release
+    if t.dt_initial is None:
+        t.dt_initial = t.dt_max
+    if t.dt_min > t.dt_max:
+        _rule_fail(c, "time.dt_min", t.dt_min, f"exceeds time.dt_max = {t.dt_max}")
+
+
+def _solver_stack(c: SimpleNamespace):
+    """`solver.linear: auto` becomes fieldsplit for coupled u-ϑ scenes (mechanics and
+    temperature on, volumetric standard, mumps_blr 0, no lag_jacobian), mumps otherwise."""
+    s, p = c.solver, c.physics
+    if s.linear == "auto":
+        two_fields = p.mechanics and p.temperature and p.volumetric != "fbar"
+        plain = s.mumps_blr == 0 and not s.lag_jacobian
+        s.linear = "fieldsplit" if two_fields and plain else "mumps"
+
+
+def _solver_compatible(c: SimpleNamespace):
+    """`solver.mumps_blr` > 0 needs reuse; F-bar needs the mumps stack; `solver.lag_jacobian`
+    needs mumps with reuse and neither ew nor mumps_blr; `solver.ew` needs a Krylov stack."""
+    s = c.solver
+    if s.mumps_blr > 0 and not s.reuse:
+        _rule_fail(c, "solver.mumps_blr", s.mumps_blr, "approximate (BLR) factors need "
+                   "solver.reuse: true, whose GMRES corrects them")
+    if c.physics.volumetric == "fbar" and s.linear != "mumps":
+        _rule_fail(c, "solver.linear", s.linear, "physics.volumetric: fbar needs the 'mumps' "
+                   "stack (the fieldsplit stack knows only the u and ϑ blocks)")
+    if s.lag_jacobian and not (s.reuse and s.linear == "mumps"):
+        _rule_fail(c, "solver.lag_jacobian", s.lag_jacobian,
+                   "modified Newton needs solver.linear: mumps with solver.reuse: true")
+    if s.lag_jacobian and (s.ew or s.mumps_blr > 0):
+        _rule_fail(c, "solver.lag_jacobian", s.lag_jacobian,
+                   "modified Newton solves exactly with the kept factors: no ew, no mumps_blr")
+    if s.ew and s.linear == "mumps" and not s.reuse:
+        _rule_fail(c, "solver.ew", s.ew, "Eisenstat-Walker needs a Krylov stack "
+                   "(solver.linear: fieldsplit, or mumps with solver.reuse: true)")
+
+
+def _output(c: SimpleNamespace):
+    """`output.probe_depths` within [0, block thickness]; given `output.fields_at` within
+    [0, `time.t_end`], default [`indenter.t_press`, `time.t_end`]."""
+    o, t_end = c.output, c.time.t_end
+    total = sum(layer.thickness for layer in c.layers)
+    if o.probe_depths is not None and any(not 0 <= z <= total for z in o.probe_depths):
+        _rule_fail(c, "output.probe_depths", list(o.probe_depths),
+                   f"depths must lie in [0, {total}] mm")
+    if o.fields_at is None:
+        o.fields_at = (c.indenter.t_press, t_end)
+    elif any(not 0 <= t <= t_end for t in o.fields_at):
+        _rule_fail(c, "output.fields_at", list(o.fields_at),
+                   f"snapshot times must lie in [0, {t_end:g}] s (time.t_end)")
+
+
+#: The rules between keys, applied in this order after every key has been read: they
+#: resolve the sentinel defaults and check what no single key can.
+RULES: tuple[Callable[[SimpleNamespace], None], ...] = (
+    _top_defaults, _mesh_file, _indenter, _physics, _time, _solver_stack,
+    _solver_compatible, _output)
+
+
+def _build(c: SimpleNamespace) -> Config:
+    values = {f.name: getattr(c, f.name) for f in fields(Config)}
+    for name, value in values.items():
+        if isinstance(value, SimpleNamespace):
+            values[name] = key_kind(Config, name)(**vars(value))
+    return Config(**values)
 
 
 def config_from_dict(data: Any, source: str = "<dict>") -> Config:
-    """Validate a parsed YAML tree and build the :class:`Config`."""
-    top = _Reader(source, "", data)
-    name = top.get("name", str, Path(source).stem if source != "<dict>" else "scene")
-    T_core = _temperature(top, "T_core", 37.0)
-    T_initial = _temperature(top, "T_initial", T_core - KELVIN)
-    top.used.add("layers")
-    layers = _read_layers(source, top.data.get("layers"))
+    """Validate a parsed YAML tree and build the :class:`Config`.
 
-    r = _Reader(source, "blood", top.data.get("blood"))
-    blood = Blood(rho=r.get("rho", float, Blood.rho, check=_positive, why="must be positive"),
-                  c=r.get("c", float, Blood.c, check=_positive, why="must be positive"),
-                  T_art=_temperature(r, "T_art", 37.0))
-    r.finish()
+    Parameters
+    ----------
+    data
+        The parsed YAML: a mapping of top-level keys and sections (``None``: all defaults).
+    source
+        The file it came from, named in every error; relative ``mesh.file`` paths are
+        taken relative to it, and it is the default ``name``.
 
-    r = _Reader(source, "surface", top.data.get("surface"))
-    surface = Surface(h=r.get("h", float, Surface.h, check=lambda v: v >= 0,
-                              why="must not be negative"),
-                      T_ext=_temperature(r, "T_ext", 25.0))
-    r.finish()
+    Returns
+    -------
+    Config
+        The validated scene, temperatures in kelvin, every default resolved.
 
-    r = _Reader(source, "mesh", top.data.get("mesh"))
-    d = MeshSpec()
-    mesh = MeshSpec(
-        cell_type=r.get("cell_type", str, d.cell_type,
-                        check=lambda v: v in ("hexahedron", "tetrahedron"),
-                        why="must be 'hexahedron' or 'tetrahedron'"),
-        length=r.get("length", float, d.length, check=_positive, why="must be positive"),
-        width=r.get("width", float, d.width, check=_positive, why="must be positive"),
-        patch_cells=r.get("patch_cells", int, d.patch_cells, check=_positive,
-                          why="must be a positive integer"),
-        outer_cells=r.get("outer_cells", int, d.outer_cells, check=_positive,
-                          why="must be a positive integer"),
-        outer_progression=r.get("outer_progression", float, d.outer_progression,
-                                check=lambda v: 0.5 <= v <= 2.0, why="must lie in [0.5, 2]"),
-        file=r.get("file", str, None),
-    )
-    if mesh.file is not None:
-        mfile = Path(mesh.file)
-        if not mfile.is_absolute() and source != "<dict>":
-            mfile = Path(source).parent / mfile
-        if not mfile.is_file():
-            r.fail("mesh.file", mesh.file, f"mesh file does not exist ({mfile})")
-        mesh = replace(mesh, file=str(mfile))
-    r.finish()
-
-    r = _Reader(source, "indenter", top.data.get("indenter"))
-    d = Indenter()
-    ind = Indenter(
-        half_width=r.get("half_width", float, d.half_width, check=_positive,
-                         why="must be positive"),
-        depth=r.get("depth", float, d.depth, check=lambda v: v >= 0, why="must not be negative"),
-        t_press=r.get("t_press", float, d.t_press, check=_positive, why="must be positive"),
-        t_release=r.get("t_release", float, d.t_release),
-        T_press=_temperature(r, "T_press", 90.0),
-        T_release=_temperature(r, "T_release", 37.0),
-    )
-    if ind.t_release <= ind.t_press:
-        r.fail("indenter.t_release", ind.t_release,
-               f"stage II must end after stage I (t_press = {ind.t_press})")
-    if ind.half_width >= min(mesh.length, mesh.width):
-        r.fail("indenter.half_width", ind.half_width,
-               f"patch does not fit in the {mesh.length} x {mesh.width} mm quarter block")
-    r.finish()
-
-    r = _Reader(source, "boundary", top.data.get("boundary"))
-    d = Boundary()
-
-    def choice(key, options):
-        return r.get(key, str, getattr(d, key), check=lambda v: v in options,
-                     why="must be one of " + ", ".join(options))
-
-    boundary = Boundary(top=choice("top", ("patch", "whole", "none")),
-                        lateral=choice("lateral", ("confined", "free")),
-                        bottom=choice("bottom", ("fixed", "sliding")),
-                        bottom_temperature=choice("bottom_temperature", ("core", "insulated")),
-                        cooling=r.get("cooling", bool, d.cooling))
-    r.finish()
-
-    r = _Reader(source, "physics", top.data.get("physics"))
-    d = Physics()
-    phys = Physics(**{f.name: r.get(f.name, bool, getattr(d, f.name))
-                      for f in fields(Physics) if f.type in ("bool", bool)},
-                   area_ratio=r.get("area_ratio", str, d.area_ratio,
-                                    check=lambda v: v in ("none", "nanson"),
-                                    why="must be 'none' or 'nanson'"),
-                   volumetric=r.get("volumetric", str, d.volumetric,
-                                    check=lambda v: v in ("standard", "fbar"),
-                                    why="must be 'standard' or 'fbar'"))
-    if not (phys.mechanics or phys.temperature):
-        r.fail("physics", dict(r.data), "at least one of mechanics and temperature must be on")
-    if phys.volumetric == "fbar" and not phys.mechanics:
-        r.fail("physics.volumetric", phys.volumetric, "F-bar needs physics.mechanics: true")
-    if phys.lumped_capacity and not phys.temperature:
-        r.fail("physics.lumped_capacity", True, "needs physics.temperature: true")
-    r.finish()
-
-    r = _Reader(source, "time", top.data.get("time"))
-    d = TimeSpec()
-    pos = dict(check=_positive, why="must be positive")
-    time = TimeSpec(
-        t_end=r.get("t_end", float, ind.t_release, **pos),
-        dt_max=r.get("dt_max", float, d.dt_max, **pos),
-        dt_initial=r.get("dt_initial", float, None, **pos),
-        dt_min=r.get("dt_min", float, d.dt_min, **pos),
-        max_cutbacks=r.get("max_cutbacks", int, d.max_cutbacks, check=lambda v: v >= 0,
-                           why="must not be negative"),
-        growth=r.get("growth", float, d.growth, check=lambda v: v >= 1.0, why="must be >= 1"),
-        easy_newton=r.get("easy_newton", int, d.easy_newton, **pos),
-        predictor=r.get("predictor", bool, d.predictor),
-    )
-    if time.dt_initial is None:
-        time = replace(time, dt_initial=time.dt_max)
-    if time.dt_min > time.dt_max:
-        r.fail("time.dt_min", time.dt_min, f"exceeds time.dt_max = {time.dt_max}")
-    r.finish()
-
-    r = _Reader(source, "solver", top.data.get("solver"))
-    d = SolverSpec()
-    solver = SolverSpec(
-        linear=r.get("linear", str, "auto", check=lambda v: v in ("auto", "mumps", "fieldsplit"),
-                     why="must be 'auto', 'mumps' or 'fieldsplit'"),
-        quadrature_degree=r.get("quadrature_degree", int, d.quadrature_degree,
-                                check=lambda v: 1 <= v <= 8, why="must lie in 1..8"),
-        rtol=r.get("rtol", float, d.rtol, **pos),
-        atol_u=r.get("atol_u", float, d.atol_u, **pos),
-        atol_T=r.get("atol_T", float, d.atol_T, **pos),
-        max_it=r.get("max_it", int, d.max_it, **pos),
-        linesearch=r.get("linesearch", str, d.linesearch,
-                         check=lambda v: v in ("basic", "bt", "l2", "cp"),
-                         why="must be one of basic, bt, l2, cp"),
-        ksp_rtol=r.get("ksp_rtol", float, d.ksp_rtol, **pos),
-        monitor=r.get("monitor", bool, d.monitor),
-        reuse=r.get("reuse", bool, d.reuse),
-        refresh=r.get("refresh", str, d.refresh, check=lambda v: v in ("cost", "its"),
-                      why="must be one of cost, its"),
-        refresh_its=r.get("refresh_its", int, d.refresh_its, **pos),
-        blocks=r.get("blocks", str, d.blocks, check=lambda v: v in ("amg", "direct"),
-                     why="must be one of amg, direct"),
-        lag_jacobian=r.get("lag_jacobian", bool, d.lag_jacobian),
-        lag_rate=r.get("lag_rate", float, d.lag_rate, check=lambda v: 0 < v < 1,
-                       why="must lie in (0, 1)"),
-        ew=r.get("ew", bool, d.ew),
-        ksp_max_it=r.get("ksp_max_it", int, d.ksp_max_it, **pos),
-        mumps_ordering=r.get("mumps_ordering", str, d.mumps_ordering,
-                             check=lambda v: v in _MUMPS_ORDERINGS,
-                             why="must be one of " + ", ".join(_MUMPS_ORDERINGS)),
-        mumps_blr=r.get("mumps_blr", float, d.mumps_blr, check=lambda v: 0 <= v < 1,
-                        why="must lie in [0, 1)"),
-    )
-    if solver.linear == "auto":  # u-ϑ fieldsplit with direct blocks, where it applies
-        two_fields = phys.mechanics and phys.temperature and phys.volumetric != "fbar"
-        plain = solver.mumps_blr == 0 and not solver.lag_jacobian
-        solver = replace(solver, linear="fieldsplit" if two_fields and plain else "mumps")
-    if solver.mumps_blr > 0 and not solver.reuse:
-        r.fail("solver.mumps_blr", solver.mumps_blr,
-               "approximate (BLR) factors need solver.reuse: true, whose GMRES corrects them")
-    if phys.volumetric == "fbar" and solver.linear != "mumps":
-        r.fail("solver.linear", solver.linear, "physics.volumetric: fbar needs the 'mumps' "
-               "stack (the fieldsplit stack knows only the u and ϑ blocks)")
-    if solver.lag_jacobian and not (solver.reuse and solver.linear == "mumps"):
-        r.fail("solver.lag_jacobian", solver.lag_jacobian,
-               "modified Newton needs solver.linear: mumps with solver.reuse: true")
-    if solver.lag_jacobian and (solver.ew or solver.mumps_blr > 0):
-        r.fail("solver.lag_jacobian", solver.lag_jacobian,
-               "modified Newton solves exactly with the kept factors: no ew, no mumps_blr")
-    if solver.ew and solver.linear == "mumps" and not solver.reuse:
-        r.fail("solver.ew", solver.ew, "Eisenstat-Walker needs a Krylov stack "
-               "(solver.linear: fieldsplit, or mumps with solver.reuse: true)")
-    r.finish()
-
-    r = _Reader(source, "output", top.data.get("output"))
-    d = OutputSpec()
-    depths = r.get("probe_depths", "floats", None)
-    total = sum(layer.thickness for layer in layers)
-    if depths is not None and any(not 0 <= z <= total for z in depths):
-        r.fail("output.probe_depths", list(depths), f"depths must lie in [0, {total}] mm")
-    out = OutputSpec(
-        fields_at=r.get("fields_at", "floats", (ind.t_press, time.t_end)),
-        xdmf_every=r.get("xdmf_every", int, d.xdmf_every, check=lambda v: v >= 0,
-                         why="must not be negative"),
-        probe_depths=depths,
-        checkpoint_every=r.get("checkpoint_every", int, d.checkpoint_every,
-                               check=lambda v: v >= 0, why="must not be negative"),
-    )
-    r.finish()
-
-    top.used.update(["blood", "surface", "mesh", "indenter", "boundary", "physics", "time",
-                     "solver", "output"])
-    top.finish()
-    return Config(name=name, layers=layers, blood=blood, surface=surface, mesh=mesh,
-                  indenter=ind, physics=phys, time=time, solver=solver, output=out,
-                  boundary=boundary, T_core=T_core, T_initial=T_initial, source=source, raw=dict(data or {}))
+    Raises
+    ------
+    ConfigError
+        On the first unknown key or invalid value.
+    """
+    tree = _read_tree(_Reader(source, "", data))
+    tree.source, tree.raw = source, dict(data or {})
+    for rule in RULES:
+        rule(tree)
+    return _build(tree)
 
 
 def load_config(path: str | Path) -> Config:
-    """Read and validate one YAML scene file."""
+    """Read and validate one YAML scene file.
+
+    Parameters
+    ----------
+    path
+        The YAML file.
+
+    Returns
+    -------
+    Config
+        The validated scene (see :func:`config_from_dict`).
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, unreadable, malformed or invalid.
+    """
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"{path}: config file does not exist")

@@ -3,11 +3,14 @@
 import subprocess
 import sys
 import textwrap
+from dataclasses import is_dataclass
 
 import pytest
 
-from conftest import CONFIGS
-from skin_fenicsx.config import ConfigError, config_from_dict, load_config
+from conftest import CONFIGS, ROOT
+from skin_fenicsx.config import (PAPER_CELLS, PAPER_LAYERS, Config, ConfigError, SolverSpec,
+                                 config_from_dict, config_keys, key_kind, load_config)
+from skin_fenicsx.config_doc import reference_markdown
 
 GOOD = (CONFIGS / "demo.yaml").read_text()
 
@@ -51,6 +54,15 @@ CASES = {
                         ["physics", "at least one"]),
     "probe outside block": ("output: {probe_depths: [0.01, 7.0]}\n",
                             ["output.probe_depths", "7.0"]),
+    "indentation through the block": ("indenter: {depth: 6.0}\n",
+                                      ["indenter.depth", "6.0", "block thickness (6 mm"]),
+    "indentation through a thin layer": ("layers: [{name: dermis, thickness: 1.0}]\n"
+                                         "indenter: {depth: 1.5}\n",
+                                         ["indenter.depth", "1.5", "thickness (1 mm"]),
+    "snapshot after the end": ("time: {t_end: 10.0}\noutput: {fields_at: [5.0, 25.0]}\n",
+                               ["output.fields_at", "25.0", "[0, 10]"]),
+    "snapshot before the start": ("output: {fields_at: [-1.0, 50.0]}\n",
+                                  ["output.fields_at", "-1.0", "[0, 50]"]),
     "malformed yaml": ("time: {dt_max: 0.5\nname: x\n", ["malformed YAML", "line"]),
     "top level not a mapping": ("- a\n- b\n", ["top level", "mapping"]),
 }
@@ -90,6 +102,40 @@ def test_celsius_converted_to_kelvin_at_the_boundary():
     assert cfg.T_initial == pytest.approx(309.15)
     assert cfg.surface.T_ext == pytest.approx(293.15)
     assert cfg.indenter.T_press == pytest.approx(353.15)
+
+
+def test_every_default_is_declared_once():
+    """A key without a rule between keys reads, when absent, as its dataclass default."""
+    cfg = config_from_dict({})
+    for f in config_keys(Config):
+        kind = key_kind(Config, f.name)
+        if is_dataclass(kind):
+            for g in config_keys(kind):
+                if not g.metadata["resolves"]:
+                    assert getattr(getattr(cfg, f.name), g.name) == g.default, \
+                        f"{f.name}.{g.name}"
+        elif not f.metadata["resolves"]:
+            assert getattr(cfg, f.name) == f.default, f.name
+    for layer in cfg.layers:
+        assert layer.cells == PAPER_CELLS[layer.name]
+        assert {k: getattr(layer, k) for k in PAPER_LAYERS[layer.name]} == \
+            PAPER_LAYERS[layer.name]
+
+
+def test_sentinel_defaults_resolve_from_other_keys():
+    cfg = config_from_dict({"T_core": 36.0, "indenter": {"t_press": 10.0, "t_release": 30.0},
+                            "time": {"dt_max": 0.25}})
+    assert cfg.name == "scene" and cfg.T_initial == cfg.T_core
+    assert cfg.time.t_end == 30.0 and cfg.time.dt_initial == 0.25
+    assert cfg.output.fields_at == (10.0, 30.0) and cfg.output.probe_depths is None
+    assert cfg.solver.linear == "fieldsplit" and cfg.mesh.file is None
+    assert SolverSpec().linear == "mumps"  # built in code, without a scene
+
+
+def test_config_reference_is_up_to_date():
+    """docs/config.md is generated from the declarations (scripts/config_reference.py)."""
+    assert (ROOT / "docs" / "config.md").read_text() == reference_markdown(), \
+        "docs/config.md is stale: run scripts/config_reference.py"
 
 
 @pytest.mark.serial
