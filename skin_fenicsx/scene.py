@@ -132,6 +132,15 @@ def _summary_head(cfg: Config, problem: SkinProblem, comm, resumed_from) -> dict
                 temperature_unit_outputs="degC", resumed_from=resumed_from)
 
 
+def _starting_point(ckpt: Checkpointer, cfg: Config, resume: bool):
+    """(checkpoint record or None, (t, dt, step) to start from, XDMF file name)."""
+    if not resume:
+        return None, (0.0, cfg.time.dt_initial, 0), "fields.xdmf"
+    meta = ckpt.restore()
+    start = (meta["t"], meta["stepper"]["dt_next"] or cfg.time.dt_initial, meta["step"])
+    return meta, start, f"fields_from_t{start[0]:g}.xdmf"
+
+
 def _advance(stepper, start, observers, stats: RunStatistics, t_end: float, outdir, comm):
     """Run the stepper from ``start`` = (t, dt, step); returns (status, message)."""
     t0, dt0, step0 = start
@@ -191,10 +200,7 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
     newton, stepper = build_solvers(problem, cfg, comm)
     ckpt = Checkpointer(ckpt_dir, problem, _config_fingerprint(cfg),
                         cfg.output.checkpoint_every, stepper, comm)
-    meta = ckpt.restore() if resume else None
-    start = (0.0, cfg.time.dt_initial, 0) if meta is None else \
-        (meta["t"], meta["stepper"]["dt_next"] or cfg.time.dt_initial, meta["step"])
-    xdmf_name = "fields.xdmf" if meta is None else f"fields_from_t{start[0]:g}.xdmf"
+    meta, start, xdmf_name = _starting_point(ckpt, cfg, resume)
     obs = [*scene_observers(cfg, problem, outdir, xdmf_name), *observers]
     ckpt.track(obs)
     if meta is not None:

@@ -153,6 +153,18 @@ def _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat, volumetr
     return form + H_e * s * dx
 
 
+def _momentum(form, P, v, dx, body_force, J_mech, fbar, volumetric: str):
+    """Add ∫ P : Grad δu − ∫ b · δu, and with F-bar the J̄ equation (J̄ = an average of
+    the mechanical volume change J/J_ϑ: cell mean or nodal)."""
+    form += ufl.inner(P, ufl.grad(v)) * dx
+    if body_force is not None:
+        form -= ufl.inner(body_force, v) * dx
+    if volumetric == "fbar":
+        k = fbar.scale
+        form += k * fbar.J_bar * fbar.r * fbar.dx - k * J_mech * fbar.r * dx
+    return form
+
+
 def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_cool,
                      h, theta_ext, sw: Switches, body_force=None, extra_supply=None,
                      flux_data=None, ds_flux=None, fbar: FBarFields | None = None):
@@ -188,12 +200,7 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     form = 0
     heating = {}  # volumetric terms of R_ϑ that may drive ϑ outside its data's range
     if v is not None:
-        form += ufl.inner(P, ufl.grad(v)) * dx
-        if body_force is not None:
-            form -= ufl.inner(body_force, v) * dx
-        if volumetric == "fbar":  # J̄ = an average of J/J_ϑ (cell mean or nodal)
-            k = fbar.scale
-            form += k * fbar.J_bar * fbar.r * fbar.dx - k * (J / J_theta) * fbar.r * dx
+        form = _momentum(form, P, v, dx, body_force, J / J_theta, fbar, volumetric)
     if s is not None:
         Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
         dx_c = vertex_measure(dx) if getattr(sw, "lumped_capacity", False) else dx
