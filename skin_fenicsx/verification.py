@@ -38,6 +38,7 @@ from petsc4py import PETSc
 from . import compat
 from . import constitutive as cm
 from .config import SolverSpec
+from .observers import Observer
 from .solver import NewtonSolver
 from .weakform import Material, Switches, coupled_residual
 
@@ -45,7 +46,7 @@ __all__ = ["MMSParameters", "MMS_PARAMETERS", "MMS_SOLVER", "smooth_solution",
            "affine_solution", "manufactured_data", "ManufacturedProblem", "unit_cube",
            "observed_rates", "spatial_level", "spatial_study", "temporal_study", "taylor_test",
            "newton_orders", "quadratic_tail", "deformed_heated_state", "tangent_check",
-           "energy_balance", "block_indices", "global_sum", "dirichlet_reaction"]
+           "energy_balance", "EnergyLedger", "block_indices", "global_sum", "dirichlet_reaction"]
 
 TOP = 1  # facet tag of the top face Z = 1 of the unit cube
 
@@ -94,7 +95,8 @@ def smooth_solution(X, t, T0, amplitude: float = 1.0):
         0.03 * ufl.sin(pi * y) * (1.0 + z) + 0.02 * x * x,
         0.04 * ufl.sin(pi * z) * ufl.cos(0.5 * pi * x),
         -0.035 * (1.0 + x) * ufl.sin(0.5 * pi * y) + 0.025 * z * z))
-    theta = T0 + g * (4.0 * ufl.sin(0.5 * pi * x) * (1.0 + y) - 3.0 * ufl.cos(pi * z) * (1 - 0.3 * y))
+    theta = T0 + g * (4.0 * ufl.sin(0.5 * pi * x) * (1.0 + y)
+                      - 3.0 * ufl.cos(pi * z) * (1 - 0.3 * y))
     return u, theta
 
 
@@ -195,75 +197,98 @@ class ManufacturedProblem:
     def __init__(self, mesh, exact=smooth_solution, mode="spatial", dt=1.0, t0=0.0,
                  quadrature_degree=2, params: MMSParameters = MMS_PARAMETERS,
                  sw: Switches = ALL_TERMS, solver: SolverSpec = MMS_SOLVER):
+        if mode not in ("spatial", "temporal"):
+            raise ValueError(f"mode {mode!r} is not 'spatial' or 'temporal'")
         self.mesh, self.exact, self.mode, self.params = mesh, exact, mode, params
-        comm = mesh.comm
-        const = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
-        self.t_old, self.t_new, self.dt = const(t0), const(t0 + dt), const(dt)
-        cell = compat.cell_name(mesh)
-        el_u, el_T = compat.lagrange_element(cell, 1, shape=(3,)), compat.lagrange_element(cell, 1)
-        self.W = W = compat.function_space(mesh, compat.mixed_element([el_u, el_T]))
+        self.t_old, self.t_new, self.dt = self._const(t0), self._const(t0 + dt), self._const(dt)
+        self._spaces()
+        self.X = ufl.SpatialCoordinate(mesh)
+        self.material = mms_material(mesh, params)
+        previous, rates = self._exact_and_rates()
+        top, dirichlet = self._top_and_dirichlet_facets()
+        self._forms(previous, rates, top, quadrature_degree, sw)
+        self._boundary_conditions(dirichlet)
+        self.newton = NewtonSolver(self.residual, self.jacobian, self.w, self.bcs,
+                                   block_indices(self.W), solver, mesh.comm)
+        # initial state and guess: the exact solution at t0
+        self._set_exact(self.w_n, t0)
+        self.w.x.array[:] = self.w_n.x.array
+        self.histories = []
+
+    def _const(self, value):
+        return fem.Constant(self.mesh, PETSc.ScalarType(value))
+
+    def _spaces(self):
+        """The mixed P1/Q1 space (u, ϑ), its functions and collapsed sub-spaces."""
+        cell = compat.cell_name(self.mesh)
+        el_u = compat.lagrange_element(cell, 1, shape=(3,))
+        el_T = compat.lagrange_element(cell, 1)
+        self.W = W = compat.function_space(self.mesh, compat.mixed_element([el_u, el_T]))
         self.w, self.w_n = fem.Function(W), fem.Function(W)
         self.V_u, self.map_u = W.sub(0).collapse()
         self.V_T, self.map_T = W.sub(1).collapse()
 
-        X = ufl.SpatialCoordinate(mesh)
-        self.X = X
-        mat = mms_material(mesh, params)
-        self.material = mat
-        T0 = params.T0
-        tv = ufl.variable(self.t_new)
-        self.u_exact, self.theta_exact = exact(X, tv, T0)
-        if mode == "spatial":
-            u_prev, th_prev = exact(X, self.t_old, T0)
-            u_rate = (self.u_exact - u_prev) / self.dt
-            th_rate = (self.theta_exact - th_prev) / self.dt
-        elif mode == "temporal":
-            u_prev, th_prev = ufl.split(self.w_n)
-            u_rate, th_rate = ufl.diff(self.u_exact, tv), ufl.diff(self.theta_exact, tv)
-        else:
-            raise ValueError(f"mode {mode!r} is not 'spatial' or 'temporal'")
+    def _exact_and_rates(self):
+        """The exact (u, ϑ) at the new time; the previous state and the rates of the sources.
 
+        ``spatial``: previous state exact, rates the backward-Euler difference;
+        ``temporal``: previous state the discrete w_n, rates the exact time derivatives.
+        """
+        T0 = self.params.T0
+        tv = ufl.variable(self.t_new)
+        self.u_exact, self.theta_exact = self.exact(self.X, tv, T0)
+        if self.mode == "spatial":
+            u_prev, th_prev = self.exact(self.X, self.t_old, T0)
+            rates = ((self.u_exact - u_prev) / self.dt, (self.theta_exact - th_prev) / self.dt)
+        else:
+            u_prev, th_prev = ufl.split(self.w_n)
+            rates = (ufl.diff(self.u_exact, tv), ufl.diff(self.theta_exact, tv))
+        return (u_prev, th_prev), rates
+
+    def _top_and_dirichlet_facets(self):
+        """Facet tags of the top face Z = 1 and the indices of the other boundary facets."""
+        mesh = self.mesh
         fdim = mesh.topology.dim - 1
         mesh.topology.create_connectivity(fdim, mesh.topology.dim)
         top = dmesh.locate_entities_boundary(mesh, fdim, lambda x: np.isclose(x[2], 1.0))
         ext = dmesh.exterior_facet_indices(mesh.topology)
         tags = dmesh.meshtags(mesh, fdim, np.sort(top).astype(np.int32),
                               np.full(len(top), TOP, dtype=np.int32))
-        q = quadrature_degree
+        return tags, np.setdiff1d(ext, top)
+
+    def _forms(self, previous, rates, tags, q: int, sw: Switches):
+        """Manufactured data, residual (with the top traction) and Jacobian."""
+        mesh, mat = self.mesh, self.material
         dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": q})
         ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags,
                          metadata={"quadrature_degree": q})
-        h, T_ext = const(params.h), const(params.T_ext)
-        N = ufl.FacetNormal(mesh)
-        data = manufactured_data(self.u_exact, self.theta_exact, u_rate, th_rate, mat, sw,
-                                 N, h, T_ext)
+        h, T_ext = self._const(self.params.h), self._const(self.params.T_ext)
+        data = manufactured_data(self.u_exact, self.theta_exact, *rates, mat, sw,
+                                 ufl.FacetNormal(mesh), h, T_ext)
         self.data = data
         u, theta = ufl.split(self.w)
-        v, s = ufl.TestFunctions(W)
+        v, s = ufl.TestFunctions(self.W)
         form, self.diagnostics = coupled_residual(
-            u=u, theta=theta, u_n=u_prev, theta_n=th_prev, v=v, s=s, mat=mat, dt=self.dt,
-            dx=dx, ds_cool=ds(TOP), h=h, theta_ext=T_ext, sw=sw,
+            u=u, theta=theta, u_n=previous[0], theta_n=previous[1], v=v, s=s, mat=mat,
+            dt=self.dt, dx=dx, ds_cool=ds(TOP), h=h, theta_ext=T_ext, sw=sw,
             body_force=data["body_force"], extra_supply=data["supply"],
             flux_data=data["flux"], ds_flux=ds(TOP))
         self.residual = form - ufl.inner(data["traction"], v) * ds(TOP)
         self._ds_top = ufl.Measure("ds", domain=mesh, subdomain_data=tags,
                                    metadata={"quadrature_degree": 6})(TOP)
-        self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(W))
+        self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
 
-        dir_facets = np.setdiff1d(ext, top)
+    def _boundary_conditions(self, facets):
+        """u and ϑ equal to the (interpolated) exact solution on ``facets``."""
+        fdim = self.mesh.topology.dim - 1
+        W = self.W
         self.g_u, self.g_T = fem.Function(self.V_u), fem.Function(self.V_T)
         self._ip_u = fem.Expression(self.u_exact, compat.interpolation_points(self.V_u))
         self._ip_T = fem.Expression(self.theta_exact, compat.interpolation_points(self.V_T))
-        dofs_u = fem.locate_dofs_topological((W.sub(0), self.V_u), fdim, dir_facets)
-        dofs_T = fem.locate_dofs_topological((W.sub(1), self.V_T), fdim, dir_facets)
+        dofs_u = fem.locate_dofs_topological((W.sub(0), self.V_u), fdim, facets)
+        dofs_T = fem.locate_dofs_topological((W.sub(1), self.V_T), fdim, facets)
         self.bcs = [fem.dirichletbc(self.g_u, dofs_u, W.sub(0)),
                     fem.dirichletbc(self.g_T, dofs_T, W.sub(1))]
-        self.newton = NewtonSolver(self.residual, self.jacobian, self.w, self.bcs,
-                                   block_indices(W), solver, comm)
-        # initial state and guess: the exact solution at t0
-        self._set_exact(self.w_n, t0)
-        self.w.x.array[:] = self.w_n.x.array
-        self.histories = []
 
     def _interpolate_exact(self, t):
         """g_u, g_T <- exact solution at time t (new time level constant set to t)."""
@@ -526,63 +551,96 @@ def quadratic_tail(history, floor: float = 1e-14, pairs: int = 3):
 
 
 # --------------------------------------------------------------- energy balance
+class EnergyLedger(Observer):
+    """Observer of a rigid-conductor run that books the heat of every accepted step.
+
+    After each converged solve (the problem holds the new state in ``w`` and the
+    previous one in ``w_n``) it evaluates, with Δt of the step: the source heat
+    Δt ∫ (q_per + q_met) dV, the Newton cooling −Δt ∫ h (ϑ − ϑ_ext) dA and the heat
+    through the Dirichlet faces, Δt times the sum of the residual (assembled without
+    boundary conditions) over the Dirichlet dofs.  A rejected attempt is dropped; an
+    accepted step adds the change of the stored heat E = ∫ c_F (ϑ − ϑ0) dV.
+    """
+
+    def __init__(self, problem, comm):
+        self.problem, self.comm = problem, comm
+        mat, ph, th = problem.material, problem.cfg.physics, problem.w
+        self._stored = fem.form(mat.c_F * (th - mat.theta0) * problem.dx)
+        q = 0 * th
+        if ph.perfusion:
+            q += cm.pennes_supply(th, mat.rho_b, mat.c_b, mat.omega_b, mat.theta_art)
+        if ph.metabolism:
+            q += cm.metabolic_supply(mat.q_met)
+        self._source = fem.form(q * problem.dx) if ph.perfusion or ph.metabolism else None
+        ds_cool = problem.cooling_measure()
+        self._cooling = None if ds_cool is None else fem.form(
+            cm.newton_cooling_flux(th, problem.h, problem.T_ext) * ds_cool)
+        self.E0 = self.E = self._value(self._stored)
+        self.steps: list[dict] = []
+        self._pending = None
+
+    def _value(self, form) -> float:
+        if form is None:
+            return 0.0
+        return self.comm.allreduce(fem.assemble_scalar(form), op=MPI.SUM)
+
+    def after_solve(self, result):
+        self._pending = None
+        if not result.converged:
+            return
+        p, dt = self.problem, float(self.problem.dt.value)
+        self._pending = dict(source=dt * self._value(self._source),
+                             cooling=-dt * self._value(self._cooling),
+                             dirichlet=dt * dirichlet_reaction(p.residual, p.bcs, self.comm))
+
+    def on_reject(self, t, dt, reason):
+        self._pending = None
+
+    def on_step(self, rec):
+        E = self._value(self._stored)
+        self.steps.append(dict(t=rec.t, **self._pending, stored_change=E - self.E, E=E))
+        self.E, self._pending = E, None
+
+    def totals(self) -> dict:
+        """The balance over the steps so far (see :func:`energy_balance`)."""
+        totals = {k: sum(s[k] for s in self.steps) for k in ("source", "cooling", "dirichlet")}
+        change = self.E - self.E0
+        supplied = sum(totals.values())
+        scale = max(abs(change), *(abs(v) for v in totals.values()))
+        return dict(E0=self.E0, E_end=self.E, stored_change=change, supplied=supplied,
+                    relative_error=abs(change - supplied) / scale, steps=self.steps, **totals)
+
+
 def energy_balance(cfg, comm=MPI.COMM_WORLD) -> dict:
     """Heat balance of a rigid-conductor scene over its run, step by step.
 
-    Stored heat E = ∫ c_F (ϑ − ϑ0) dV; per step the boundary heat is the Newton cooling
-    −Δt ∫ h (ϑ − ϑ_ext) dA plus the heat through the Dirichlet faces, Δt times the sum
-    of the residual (assembled without boundary conditions) over the Dirichlet dofs; the
-    source heat is Δt ∫ (q_per + q_met) dV.  Backward Euler makes E_end − E_0 equal to
-    their sum up to the Newton tolerance.
+    The scene's own time loop (:func:`skin_fenicsx.scene.build_solvers`) runs the config
+    with an :class:`EnergyLedger`.  Backward Euler makes E_end − E_0 equal to the sum of
+    the boundary and source heat up to the Newton tolerance.
+
+    Parameters
+    ----------
+    cfg
+        A config with ``physics.mechanics: false``.
+    comm
+        The communicator of the run.
+
+    Returns
+    -------
+    dict
+        ``E0``, ``E_end``, ``stored_change``, ``supplied`` and its parts ``dirichlet``,
+        ``cooling``, ``source`` (mJ), ``relative_error`` (|change − supplied| over the
+        largest of them) and ``steps`` (per step: t, the parts, stored_change, E).
     """
-    from .scene import build_problem
+    from .scene import build_problem, build_solvers
 
     if cfg.physics.mechanics:
         raise ValueError("energy_balance needs a rigid conductor (physics.mechanics: false)")
     problem = build_problem(cfg, comm)
-    newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
-                          problem.field_blocks(), cfg.solver, comm)
-    mat, ph, th = problem.material, cfg.physics, problem.w
-    stored = fem.form(mat.c_F * (th - mat.theta0) * problem.dx)
-    q = 0 * th
-    if ph.perfusion:
-        q += cm.pennes_supply(th, mat.rho_b, mat.c_b, mat.omega_b, mat.theta_art)
-    if ph.metabolism:
-        q += cm.metabolic_supply(mat.q_met)
-    source = fem.form(q * problem.dx) if ph.perfusion or ph.metabolism else None
-    ds_cool = problem.cooling_measure()
-    cooling = fem.form(cm.newton_cooling_flux(th, problem.h, problem.T_ext) * ds_cool) \
-        if ds_cool is not None else None
-    value = lambda f: comm.allreduce(fem.assemble_scalar(f), op=MPI.SUM) if f else 0.0  # noqa
-
-    dt = cfg.time.dt_max
-    n_steps = int(round(cfg.time.t_end / dt))
-    if abs(n_steps * dt - cfg.time.t_end) > 1e-9 * cfg.time.t_end:
-        raise ValueError("energy_balance needs t_end to be a multiple of dt_max")
-    E0 = value(stored)
-    totals = dict(source=0.0, cooling=0.0, dirichlet=0.0)
-    steps = []
-    dt_prev = None
-    for k in range(1, n_steps + 1):
-        t = k * dt
-        problem.set_time(t, dt)
-        problem.predict(dt, dt_prev)
-        res = newton.solve()
-        if not res.converged:
-            raise RuntimeError(f"energy balance run: Newton failed at t = {t}: {res.reason}")
-        step = dict(t=t, source=dt * value(source), cooling=-dt * value(cooling),
-                    dirichlet=dt * dirichlet_reaction(problem.residual, problem.bcs, comm))
-        E = value(stored)
-        step["stored_change"] = E - (steps[-1]["E"] if steps else E0)
-        step["E"] = E
-        steps.append(step)
-        for key in totals:
-            totals[key] += step[key]
-        problem.commit()
-        dt_prev = dt
-    newton.destroy()
-    change = steps[-1]["E"] - E0
-    supplied = sum(totals.values())
-    scale = max(abs(change), *(abs(v) for v in totals.values()))
-    return dict(E0=E0, E_end=steps[-1]["E"], stored_change=change, supplied=supplied,
-                relative_error=abs(change - supplied) / scale, steps=steps, **totals)
+    newton, stepper = build_solvers(problem, cfg, comm)
+    ledger = EnergyLedger(problem, comm)
+    try:
+        stepper.run(0.0, cfg.time.dt_initial, observers=[ledger])
+    finally:
+        newton.destroy()
+    return ledger.totals()
