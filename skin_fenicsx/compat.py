@@ -191,7 +191,10 @@ def versions() -> dict:
     import petsc4py
     import mpi4py
 
+    from petsc4py import PETSc
+
     out = {"dolfinx": dolfinx.__version__, "ufl": getattr(ufl, "__version__", "?"),
+           "petsc": ".".join(map(str, PETSc.Sys.getVersion())),
            "petsc4py": petsc4py.__version__, "mpi4py": mpi4py.__version__,
            "numpy": np.__version__}
     try:

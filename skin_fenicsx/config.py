@@ -32,7 +32,7 @@ __all__ = [
     "ConfigError", "Layer", "Blood", "Surface", "Boundary", "MeshSpec", "Indenter", "Physics",
     "TimeSpec", "SolverSpec", "OutputSpec", "Config", "load_config", "config_from_dict",
     "KELVIN", "PAPER_LAYERS", "PAPER_CELLS", "OTHER_LAYER_CELLS", "Check", "param",
-    "temperature", "config_keys", "key_kind", "RULES", "CELSIUS",
+    "temperature", "config_keys", "key_kind", "RULES", "CELSIUS", "load_yaml",
 ]
 
 KELVIN = 273.15
@@ -353,6 +353,8 @@ class Config:
     T_initial: float | None = temperature(None, "initial temperature", resolves="`T_core`")
     source: str = _internal(default="<dict>")
     raw: Mapping[str, Any] = _internal(default_factory=dict, compare=False, repr=False)
+    #: the ``--set`` overrides applied to the file, as given (see overrides.py)
+    overrides: tuple[str, ...] = _internal(default=())
 
     @property
     def thickness(self) -> float:
@@ -708,7 +710,7 @@ RULES: tuple[Callable[[SimpleNamespace], None], ...] = (
 
 
 def _build(c: SimpleNamespace) -> Config:
-    values = {f.name: getattr(c, f.name) for f in fields(Config)}
+    values = {f.name: getattr(c, f.name) for f in fields(Config) if hasattr(c, f.name)}
     for name, value in values.items():
         if isinstance(value, SimpleNamespace):
             values[name] = key_kind(Config, name)(**vars(value))
@@ -743,6 +745,43 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
     return _build(tree)
 
 
+def load_yaml(path: str | Path) -> dict:
+    """The parsed YAML tree of a scene file.
+
+    Parameters
+    ----------
+    path
+        The YAML file.
+
+    Returns
+    -------
+    dict
+        Its top-level mapping.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, unreadable, malformed or not a mapping.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: config file does not exist")
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        raise ConfigError(f"{path}: malformed YAML{where}: "
+                          f"{getattr(exc, 'problem', None) or exc}") from None
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: top level = {data!r}: expected a mapping of sections")
+    return dict(data)
+
+
 def load_config(path: str | Path) -> Config:
     """Read and validate one YAML scene file.
 
@@ -761,20 +800,4 @@ def load_config(path: str | Path) -> Config:
     ConfigError
         If the file is missing, unreadable, malformed or invalid.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: config file does not exist")
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        raise ConfigError(f"{path}: malformed YAML{where}: "
-                          f"{getattr(exc, 'problem', None) or exc}") from None
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{path}: top level = {data!r}: expected a mapping of sections")
-    return config_from_dict(data, source=str(path))
+    return config_from_dict(load_yaml(path), source=str(path))

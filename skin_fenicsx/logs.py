@@ -2,8 +2,9 @@
 
 Every module logs to a child of the ``skin_fenicsx`` logger.  :func:`configure` puts one
 stdout handler on that logger whose filter drops records on ranks other than 0, unless
-a record is marked ``extra={"all_ranks": True}``.  ``quiet`` raises the level to
-WARNING, so progress lines go and warnings stay.
+a record is marked ``extra={"all_ranks": True}``.  ``quiet`` raises the level of the
+run's progress logger (``skin_fenicsx.run``) to WARNING, so progress lines go and
+warnings stay; the other loggers (studies, evidence reports) keep theirs.
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def configure(quiet: bool = False, comm=None) -> logging.Logger:
     Parameters
     ----------
     quiet
-        Only warnings and errors.
+        Only warnings and errors from the run's progress logger.
     comm
         The communicator whose rank decides (default ``MPI.COMM_WORLD``).
 
@@ -70,6 +71,7 @@ def configure(quiet: bool = False, comm=None) -> logging.Logger:
     handler.setFormatter(logging.Formatter("%(message)s"))
     handler.addFilter(RankFilter(comm.rank))
     logger.addHandler(handler)
-    logger.setLevel(logging.WARNING if quiet else logging.INFO)
+    logger.setLevel(logging.INFO)
     logger.propagate = False
+    get_logger("run").setLevel(logging.WARNING if quiet else logging.NOTSET)
     return logger

@@ -190,7 +190,11 @@ class FieldOutput(Observer):
         cells = self.writer.cell_values()  # ‖σ‖, ‖E‖, J: interpolated once per output
         self.writer.write(rec.t, cells)
         if at_snapshot:
-            self.snapshots[f"{rec.t:g}"] = self.writer.peaks(cells)
+            peaks = self.writer.peaks(cells)
+            force = self.problem.punch_force()
+            if force is not None:
+                peaks["punch_force_N"] = force
+            self.snapshots[f"{rec.t:g}"] = peaks
             if self.sections is not None:
                 self.sections.write(self.outdir, self.problem, cells, rec.t, self.cfg.T_core)
 

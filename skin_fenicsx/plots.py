@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 
 from .rundir import RunDirectory, load_section
 
-__all__ = ["plot_probes", "plot_section", "plot_run", "plot_probe_comparison"]
+__all__ = ["plot_probes", "plot_section", "plot_run", "plot_probe_comparison", "plot_study"]
 
 _LABELS = {"stratum_corneum": "stratum corneum", "viable_epidermis": "viable epidermis",
            "dermis": "dermis", "subcutaneous_fat": "subcutaneous fat"}
@@ -189,5 +189,57 @@ def plot_probe_comparison(runs: dict[str, Path], out: Path, reference: str | Non
         ax.set_ylabel(r"$\vartheta - \vartheta_{core}$ [K]")
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def _numeric(values) -> np.ndarray | None:
+    try:
+        arr = np.array([float(v) if v != "" else np.nan for v in values])
+    except (TypeError, ValueError):
+        return None
+    return arr if np.isfinite(arr).any() else None
+
+
+def plot_study(header, rows, varied, out: Path, max_outputs: int = 16) -> Path | None:
+    """Each numeric output of a study against each varied key, completed points only.
+
+    Parameters
+    ----------
+    header, rows
+        The table of :func:`skin_fenicsx.study.study_rows`.
+    varied
+        The varied keys (columns of the table).
+    out
+        The PNG file.
+    max_outputs
+        At most this many outputs (rows of panels), in table order.
+
+    Returns
+    -------
+    Path or None
+        ``out``, or None when no point completed or no key is numeric.
+    """
+    done = [r for r in rows if r[header.index("status")] == "completed"]
+    first = header.index("message") + 1
+    outputs = [h for h in header[first:] if h != "directory"][:max_outputs]
+    xs = {k: _numeric([r[header.index(k)] for r in done]) for k in varied}
+    xs = {k: v for k, v in xs.items() if v is not None}
+    ys = {h: _numeric([r[header.index(h)] for r in done]) for h in outputs}
+    ys = {h: v for h, v in ys.items() if v is not None}
+    if not done or not xs or not ys:
+        return None
+    fig = Figure(figsize=(3.2 * len(xs) + 0.6, 1.9 * len(ys) + 0.6))
+    for i, (name, y) in enumerate(ys.items()):
+        for j, (key, x) in enumerate(xs.items()):
+            ax = fig.add_subplot(len(ys), len(xs), i * len(xs) + j + 1)
+            ax.plot(x, y, "o", ms=4)
+            ax.grid(alpha=0.3)
+            ax.tick_params(labelsize=7)
+            if i == len(ys) - 1:
+                ax.set_xlabel(key, fontsize=8)
+            if j == 0:
+                ax.set_ylabel(name, fontsize=7)
+    fig.suptitle(f"study: {len(done)} completed point(s)", fontsize=9)
     fig.tight_layout()
     return _save(fig, out)

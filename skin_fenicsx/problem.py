@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import ufl
 from dolfinx import fem
+from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import compat
@@ -307,6 +308,36 @@ class SkinProblem:
             jb = self._maps["Jbar"]
             out["u"] = np.sort(np.concatenate([out["u"], jb[jb < n_owned]]))
         return out
+
+    def punch_force(self) -> float | None:
+        """Force (N) the indenter exerts on the quarter block, positive when it presses.
+
+        The reaction at the prescribed u_z dofs of the indenter's facets: minus the sum of
+        their rows of the residual, assembled at the current state without boundary
+        conditions.  Collective; None when the scene solves no mechanics or prescribes
+        nothing on the top.  The whole punch carries four times this (quarter symmetry).
+        """
+        Vu, names = self.fields.u_space, self._top_facets()
+        if Vu is None or not names:
+            return None
+        if getattr(self, "_force", None) is None:
+            import dolfinx.fem.petsc as fem_petsc
+
+            owned = []
+            for name in names:
+                dofs, sub = self._dofs(Vu, 2, name)
+                idx, n_owned = fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub).dof_indices()
+                owned.append(idx[:n_owned])
+            form = fem.form(self.residual)
+            self._force = (form, np.unique(np.concatenate(owned)),
+                           fem_petsc.create_vector(form), fem_petsc.assemble_vector)
+        form, dofs, b, assemble = self._force
+        with b.localForm() as loc:
+            loc.set(0.0)
+        assemble(b, form)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        local = float(np.sum(b.array_r[dofs])) if dofs.size else 0.0
+        return -self.mesh.comm.allreduce(local, op=MPI.SUM)
 
     def num_dofs(self) -> int:
         im = self.W.dofmap.index_map

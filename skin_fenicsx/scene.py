@@ -93,7 +93,7 @@ class _StopRequest:
 
 def _config_fingerprint(cfg: Config) -> str:
     d = asdict(cfg)
-    for key in ("raw", "source", "output"):
+    for key in ("raw", "source", "output", "overrides"):
         d.pop(key, None)
     d["time"].pop("t_end", None)
     return hashlib.sha256(json.dumps(d, sort_keys=True, default=str).encode()).hexdigest()[:16]
@@ -129,7 +129,8 @@ def _summary_head(cfg: Config, problem: SkinProblem, comm, resumed_from) -> dict
                 versions=compat.versions(), ranks=comm.size, dofs=problem.num_dofs(),
                 cells=geo.num_cells(), cells_per_layer=geo.cells_per_layer(),
                 probe_depths_mm=list(cfg.probe_depths), probe_labels=probe_labels(cfg),
-                temperature_unit_outputs="degC", resumed_from=resumed_from)
+                temperature_unit_outputs="degC", resumed_from=resumed_from,
+                overrides=list(cfg.overrides))
 
 
 def _starting_point(ckpt: Checkpointer, cfg: Config, resume: bool):

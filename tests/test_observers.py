@@ -199,6 +199,7 @@ def test_newton_result_flows_to_after_solve():
     assert got and all(isinstance(r, NewtonResult) and r.converged for r in got)
 
 
+@pytest.mark.serial  # two builds of the mesh may be partitioned differently
 def test_observers_do_not_change_the_solution():
     """Observers only read: the same scene with and without extra observers gives the
     same state bit for bit (serial; fresh LU so no timing-dependent refresh)."""
