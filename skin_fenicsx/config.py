@@ -191,6 +191,11 @@ class MeshSpec:
     outer_progression: float = param(1.0, check=Check(lambda v: 0.5 <= v <= 2.0,
                                                       "must lie in [0.5, 2]"),
                                      help="geometric growth of outer cells away from the patch")
+    refine: int = param(0, check=Check(lambda v: 0 <= v <= 6, "must lie in 0..6"),
+                        help="nested refinement level k: every cell count (in-plane and "
+                             "through each layer) times 2^k, graded spacings subdivided "
+                             "(outer_progression^(1/2^k)), so every node of level k is a "
+                             "node of level k+1 (hexahedra; tetrahedra are meshed anew)")
     file: str | None = param(None, resolves="none: the block is built by gmsh",
                              help="read this .msh file instead (relative to the config file)")
 

@@ -48,10 +48,26 @@ class BlockSpec:
     outer_cells: int = 22
     outer_progression: float = 1.0
     cell_type: str = "hexahedron"
+    refine: int = 0  # nested level k: every cell count times 2^k
 
     @property
     def height(self) -> float:
         return sum(layer.thickness for layer in self.layers)
+
+    @property
+    def factor(self) -> int:
+        """2^k: cells of level k per cell of level 0, along each edge."""
+        return 2 ** self.refine
+
+    @property
+    def progression(self) -> float:
+        """Growth of consecutive outer cells at this level: r^(1/2^k).
+
+        A geometric spacing of n cells with ratio r, split into 2n cells with ratio
+        √r, keeps every old node: the two halves of a cell h r^i are h r^i/(1 + √r) and
+        that times √r.  So the levels are nested.
+        """
+        return self.outer_progression ** (1.0 / self.factor)
 
 
 def block_spec_from_config(cfg) -> BlockSpec:
@@ -60,7 +76,8 @@ def block_spec_from_config(cfg) -> BlockSpec:
     return BlockSpec(layers=tuple(LayerSpec(l.name, l.thickness, l.cells) for l in cfg.layers),
                      length=m.length, width=m.width, patch=cfg.indenter.half_width,
                      patch_cells=m.patch_cells, outer_cells=m.outer_cells,
-                     outer_progression=m.outer_progression, cell_type=m.cell_type)
+                     outer_progression=m.outer_progression, cell_type=m.cell_type,
+                     refine=m.refine)
 
 
 def _outer_cells(spec: BlockSpec, extent: float) -> int:
@@ -75,9 +92,10 @@ def _top_face(geo, spec: BlockSpec, hex_mesh: bool):
     H, L, W, a = spec.height, spec.length, spec.width, spec.patch
     xs, ys = (0.0, a, L), (0.0, a, W)
     pts = {(i, j): geo.addPoint(xs[i], ys[j], H) for i in range(3) for j in range(3)}
-    nx = (spec.patch_cells, _outer_cells(spec, L))
-    ny = (spec.patch_cells, _outer_cells(spec, W))
-    r = spec.outer_progression
+    k = spec.factor
+    nx = (k * spec.patch_cells, k * _outer_cells(spec, L))
+    ny = (k * spec.patch_cells, k * _outer_cells(spec, W))
+    r = spec.progression
     lines = {}
     for j in range(3):  # lines along x, oriented away from the patch
         for i in range(2):
@@ -108,8 +126,8 @@ def _extrude_layers(geo, spec: BlockSpec, surfaces, hex_mesh: bool) -> list[list
     current = [(2, s) for s in surfaces]
     volumes = []
     for layer in spec.layers:
-        out = geo.extrude(current, 0.0, 0.0, -layer.thickness, numElements=[layer.cells],
-                          recombine=hex_mesh)
+        out = geo.extrude(current, 0.0, 0.0, -layer.thickness,
+                          numElements=[layer.cells * spec.factor], recombine=hex_mesh)
         # per extruded surface: the new surface, the volume, 4 lateral surfaces
         current = [out[k] for k in range(0, len(out), 6)]
         volumes.append([out[k + 1][1] for k in range(0, len(out), 6)])
@@ -152,8 +170,8 @@ def _tet_size_field(model, spec: BlockSpec, corners) -> None:
     """Size field of the tetrahedral mesh: fine over the patch, growing to the outer
     spacing far away."""
     L, W, a = spec.length, spec.width, spec.patch
-    h_fine = a / spec.patch_cells
-    h_far = (L - a) / max(1, spec.outer_cells)
+    h_fine = a / (spec.patch_cells * spec.factor)
+    h_far = (L - a) / max(1, spec.outer_cells * spec.factor)
     field = model.mesh.field
     f_dist = field.add("Distance")
     field.setNumbers(f_dist, "PointsList", corners)

@@ -124,6 +124,13 @@ class ProbeTable:
             self.rows = [list(r) for r in data]
 
 
+def _reduce(comm, arr: np.ndarray, op) -> float:
+    """Global minimum (``op`` MPI.MIN) or maximum (MPI.MAX) of the local values ``arr``."""
+    if op == MPI.MIN:
+        return comm.allreduce(float(arr.min()) if arr.size else np.inf, op=MPI.MIN)
+    return comm.allreduce(float(arr.max()) if arr.size else -np.inf, op=MPI.MAX)
+
+
 class FieldWriter:
     """XDMF of u (mm), ϑ (°C), ‖σ‖ (N/mm²) and ‖E‖ at chosen times."""
 
@@ -154,25 +161,30 @@ class FieldWriter:
         return {k: v[0] for k, v in self.cell_fields.items()}
 
     def peaks(self, cells: dict | None = None) -> dict:
-        """Global maxima of the cell fields, and the extreme temperatures (°C).
+        """Global extremes of the cell fields (overall, and of ‖σ‖ and ‖E‖ per layer:
+        ``max_cauchy_stress_norm_<layer>``), and the extreme temperatures (°C).
 
         ``cells``: the current :meth:`cell_values`, if the caller has them already.
         """
         out = {}
         mesh = self.problem.mesh
+        n = mesh.topology.index_map(mesh.topology.dim).size_local
         cells = self.cell_values() if cells is None else cells
         for name, fn in cells.items():
-            n = mesh.topology.index_map(mesh.topology.dim).size_local
             arr = fn.x.array[:n]
-            op, red = (MPI.MIN, np.min) if name == "J" else (MPI.MAX, np.max)
-            out[("min_" if name == "J" else "max_") + name] = mesh.comm.allreduce(
-                float(red(arr)) if arr.size else (np.inf if name == "J" else -np.inf), op=op)
+            if name == "J":
+                out["min_J"] = _reduce(mesh.comm, arr, MPI.MIN)
+                continue
+            out[f"max_{name}"] = _reduce(mesh.comm, arr, MPI.MAX)
+            geo = self.problem.geometry
+            for i, layer in enumerate(geo.layer_names, start=1):
+                sel = geo.cell_tags.find(i)
+                out[f"max_{name}_{layer}"] = _reduce(mesh.comm, arr[sel[sel < n]], MPI.MAX)
         T = self.problem.temperature()
         if T is not None:
-            n = T.function_space.dofmap.index_map.size_local
-            arr = T.x.array[:n]
-            out["min_temperature_C"] = mesh.comm.allreduce(float(arr.min()), op=MPI.MIN) - KELVIN
-            out["max_temperature_C"] = mesh.comm.allreduce(float(arr.max()), op=MPI.MAX) - KELVIN
+            arr = T.x.array[:T.function_space.dofmap.index_map.size_local]
+            out["min_temperature_C"] = _reduce(mesh.comm, arr, MPI.MIN) - KELVIN
+            out["max_temperature_C"] = _reduce(mesh.comm, arr, MPI.MAX) - KELVIN
         return out
 
     def write(self, t: float, cells: dict | None = None) -> None:

@@ -201,7 +201,8 @@ def _numeric(values) -> np.ndarray | None:
     return arr if np.isfinite(arr).any() else None
 
 
-def plot_study(header, rows, varied, out: Path, max_outputs: int = 16) -> Path | None:
+def plot_study(header, rows, varied, out: Path, max_outputs: int = 16,
+               outputs=None) -> Path | None:
     """Each numeric output of a study against each varied key, completed points only.
 
     Parameters
@@ -213,7 +214,9 @@ def plot_study(header, rows, varied, out: Path, max_outputs: int = 16) -> Path |
     out
         The PNG file.
     max_outputs
-        At most this many outputs (rows of panels), in table order.
+        At most this many outputs (rows of panels), in table order ...
+    outputs
+        ... unless these columns are named.
 
     Returns
     -------
@@ -222,10 +225,11 @@ def plot_study(header, rows, varied, out: Path, max_outputs: int = 16) -> Path |
     """
     done = [r for r in rows if r[header.index("status")] == "completed"]
     first = header.index("message") + 1
-    outputs = [h for h in header[first:] if h != "directory"][:max_outputs]
+    outputs = list(outputs) if outputs else \
+        [h for h in header[first:] if h != "directory"][:max_outputs]
     xs = {k: _numeric([r[header.index(k)] for r in done]) for k in varied}
     xs = {k: v for k, v in xs.items() if v is not None}
-    ys = {h: _numeric([r[header.index(h)] for r in done]) for h in outputs}
+    ys = {h: _numeric([r[header.index(h)] for r in done]) for h in outputs if h in header}
     ys = {h: v for h, v in ys.items() if v is not None}
     if not done or not xs or not ys:
         return None

@@ -7,7 +7,7 @@ every point shares, and the points: a grid (``vary``: every combination), a list
     base: ../full.yaml
     set: {time.t_end: 30}
     vary: {layers.stratum_corneum.E: [370, 1000, 2000], indenter.T_press: [60, 90]}
-    report: {times: [25, 50]}
+    report: {times: [25, 50], plot: [punch_force_N@25s, max_cauchy_stress_norm_dermis@25s]}
 
 Each point runs as its own ``skin-fenicsx run`` process (under ``mpirun -n RANKS`` when
 RANKS > 1) in ``<output>/p<NNN>_<overrides>/``; ``--jobs N`` runs N points at once.  A
@@ -67,6 +67,7 @@ class Study:
     varied: list[str]
     times: tuple[float, ...]
     ranks: int = 1
+    plot: tuple[str, ...] = ()  # the outputs study.png shows (default: the first 16)
     output: Path = field(default_factory=Path)
 
 
@@ -174,7 +175,7 @@ def load_study(path: Path, output: Path | None = None) -> Study:
     if not isinstance(ranks, int) or isinstance(ranks, bool) or ranks < 1:
         _fail(path, "ranks", ranks, "expected a positive integer")
     return Study(path, base, points, list(dict.fromkeys(k for v in values for k in v)),
-                 times, ranks, output)
+                 times, ranks, tuple(report.get("plot", ())), output)
 
 
 def _check_point(path, base, point):
@@ -301,7 +302,8 @@ def run_study(study: Study, jobs: int = 1, ranks: int | None = None) -> int:
 
 # ------------------------------------------------------------------------ the table
 def _outputs(study: Study, point: Point) -> dict[str, float]:
-    """Probe values at the report times, peaks and punch force at the snapshots."""
+    """Probe values at the report times; the snapshot figures there (peaks overall and
+    per layer, min J, temperature range, punch force)."""
     run, out = RunDirectory(point.directory), {}
     if run.has_probes():
         probes = run.probes()
@@ -312,10 +314,9 @@ def _outputs(study: Study, point: Point) -> dict[str, float]:
                 continue
             out.update({f"dT_{lab}_K@{t:g}s": float(v) for lab, v in zip(probes.labels, vals)})
     for t in study.times:
-        snap = run.snapshot(t)
-        for key in ("max_cauchy_stress_norm", "max_green_strain_norm", "punch_force_N"):
-            if key in snap:
-                out[f"{key}@{t:g}s"] = float(snap[key])
+        for key, value in run.snapshot(t).items():
+            if isinstance(value, (int, float)):
+                out[f"{key}@{t:g}s"] = float(value)
     return out
 
 
@@ -357,7 +358,8 @@ def _plot(study: Study) -> Path | None:
 
     header, rows = study_rows(study)
     try:
-        return plot_study(header, rows, study.varied, study.output / "study.png")
+        return plot_study(header, rows, study.varied, study.output / "study.png",
+                          outputs=study.plot or None)
     except Exception as exc:  # noqa: BLE001 - the table on disk matters more
         log.warning(f"[study] warning: study.png failed ({type(exc).__name__}: {exc})")
         return None

@@ -104,6 +104,9 @@ def test_demo_steps_give_finite_fields_and_probe_csv(demo_config, shared_tmp):
     snap = run.snapshot(1.5)
     assert np.isfinite(snap["max_cauchy_stress_norm"]) and snap["max_cauchy_stress_norm"] > 0
     assert 0 < snap["min_J"] < 1
+    for field in ("cauchy_stress_norm", "green_strain_norm"):  # per layer, and overall
+        per_layer = [snap[f"max_{field}_{layer.name}"] for layer in cfg.layers]
+        assert max(per_layer) == snap[f"max_{field}"] and min(per_layer) > 0
     assert 36.0 < snap["max_temperature_C"] <= 90.0 + 1e-6
     assert (out / "fields.xdmf").is_file() and (out / "fields.h5").is_file()
 
