@@ -161,6 +161,8 @@ class Checkpointer(Observer):
         self.stateful: list = []
         self.keys = StateKeys(problem.W)
         self.functions = {"w": problem.w, "w_n": problem.w_n, "w_nm1": problem.w_nm1}
+        if getattr(problem, "w_nm2", None) is not None:  # BDF2's history
+            self.functions["w_nm2"] = problem.w_nm2
 
     def track(self, observers) -> None:
         """Save and restore the state of these observers too (those with a ``key``)."""

@@ -249,7 +249,8 @@ class Physics:
 
 @dataclass(frozen=True)
 class TimeSpec:
-    """Adaptive backward-Euler time stepping with cutback."""
+    """Time stepping: backward Euler or BDF2, with cutbacks; with ``tol_T``/``tol_u`` the
+    step size follows a local error estimate (see skin_fenicsx/timescheme.py)."""
     t_end: float | None = param(None, unit="s", check=POSITIVE, resolves="`indenter.t_release`",
                                 help="end time")
     dt_max: float = param(0.5, unit="s", check=POSITIVE, help="largest time step")
@@ -265,6 +266,21 @@ class TimeSpec:
                              help="a step with at most this many Newton iterations is easy")
     predictor: bool = param(True, help="linear extrapolation of the state as Newton's "
                                        "initial guess")
+    scheme: str = param("be", choices=("be", "bdf2"),
+                        help="backward Euler (first order) or variable-step BDF2 (second "
+                             "order; its first step is backward Euler)")
+    tol_T: float | None = param(None, unit="K", check=POSITIVE,
+                                resolves="none: no error control of ϑ",
+                                help="absolute tolerance of the local time error of ϑ at "
+                                     "every node; with tol_u, the steps follow the error")
+    tol_u: float | None = param(None, unit="mm", check=POSITIVE,
+                                resolves="none: no error control of u",
+                                help="absolute tolerance of the local time error of u")
+    tol_rel: float = param(0.0, check=NON_NEGATIVE,
+                           help="relative part of the tolerances: times |ϑ − ϑ_core| and |u| "
+                                "at each node")
+    safety: float = param(0.9, check=Check(lambda v: 0 < v <= 1, "must lie in (0, 1]"),
+                          help="safety factor of the step-size controller")
 
 
 _MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
@@ -651,7 +667,8 @@ def _physics(c: SimpleNamespace):
 
 def _time(c: SimpleNamespace):
     """`time.t_end` defaults to `indenter.t_release`, `time.dt_initial` to `time.dt_max`;
-    `time.dt_min` <= `time.dt_max`."""
+    `time.dt_min` <= `time.dt_max`; BDF2 not with F-bar; `time.tol_rel` needs an absolute
+    tolerance."""
     t = c.time
     if t.t_end is None:
         t.t_end = c.indenter.t_release
@@ -659,6 +676,11 @@ def _time(c: SimpleNamespace):
         t.dt_initial = t.dt_max
     if t.dt_min > t.dt_max:
         _rule_fail(c, "time.dt_min", t.dt_min, f"exceeds time.dt_max = {t.dt_max}")
+    if t.scheme == "bdf2" and c.physics.volumetric == "fbar":
+        _rule_fail(c, "time.scheme", t.scheme, "BDF2 is not available with physics.volumetric:"
+                   " fbar (J̄ keeps no history)")
+    if t.tol_rel > 0 and t.tol_T is None and t.tol_u is None:
+        _rule_fail(c, "time.tol_rel", t.tol_rel, "needs time.tol_T or time.tol_u")
 
 
 def _solver_stack(c: SimpleNamespace):

@@ -233,17 +233,18 @@ def plot_study(header, rows, varied, out: Path, max_outputs: int = 16,
     ys = {h: v for h, v in ys.items() if v is not None}
     if not done or not xs or not ys:
         return None
-    fig = Figure(figsize=(3.2 * len(xs) + 0.6, 1.9 * len(ys) + 0.6))
-    for i, (name, y) in enumerate(ys.items()):
-        for j, (key, x) in enumerate(xs.items()):
-            ax = fig.add_subplot(len(ys), len(xs), i * len(xs) + j + 1)
-            ax.plot(x, y, "o", ms=4)
-            ax.grid(alpha=0.3)
-            ax.tick_params(labelsize=7)
-            if i == len(ys) - 1:
-                ax.set_xlabel(key, fontsize=8)
-            if j == 0:
-                ax.set_ylabel(name, fontsize=7)
+    pairs = [(name, key) for name in ys for key in xs]
+    ncols = min(4, len(ys)) if len(xs) == 1 else len(xs)
+    nrows = -(-len(pairs) // ncols)
+    fig = Figure(figsize=(3.0 * ncols + 0.4, 2.4 * nrows + 0.6))
+    for k, (name, key) in enumerate(pairs):
+        ax = fig.add_subplot(nrows, ncols, k + 1)
+        order = np.argsort(xs[key])
+        ax.plot(xs[key][order], ys[name][order], "o-" if len(xs) == 1 else "o", ms=4, lw=1)
+        ax.grid(alpha=0.3)
+        ax.tick_params(labelsize=7)
+        ax.set_title(name, fontsize=7)
+        ax.set_xlabel(key, fontsize=7)
     fig.suptitle(f"study: {len(done)} completed point(s)", fontsize=9)
     fig.tight_layout()
     return _save(fig, out)

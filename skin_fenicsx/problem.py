@@ -21,7 +21,8 @@ from petsc4py import PETSc
 from . import compat
 from .config import Config, Indenter
 from .geometry import FACETS, Geometry
-from .weakform import FBarFields, Material, coupled_residual, vertex_measure
+from .timescheme import bdf_coefficients
+from .weakform import BDF2Rate, FBarFields, Material, coupled_residual, vertex_measure
 
 __all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
 
@@ -82,7 +83,10 @@ class SkinProblem:
 
         self.w = fem.Function(self.W, name="state")
         self.w_n = fem.Function(self.W, name="state_n")
-        self.w_nm1 = fem.Function(self.W, name="state_nm1")  # for the predictor
+        self.w_nm1 = fem.Function(self.W, name="state_nm1")  # predictor, BDF2
+        self.bdf2 = cfg.time.scheme == "bdf2"
+        # the state three levels back: the quadratic prediction of BDF2's error estimate
+        self.w_nm2 = fem.Function(self.W, name="state_nm2") if self.bdf2 else None
         self.t = 0.0
         self.dt = fem.Constant(mesh, PETSc.ScalarType(cfg.time.dt_initial))
         self.depth = fem.Constant(mesh, PETSc.ScalarType(0.0))
@@ -95,9 +99,10 @@ class SkinProblem:
 
         self.h = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.h))
         self.T_ext = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.T_ext))
+        self.rate = self._time_rate()
         self.residual, self.diagnostics = coupled_residual(
             u=self.u, theta=self.theta, u_n=self.u_n, theta_n=self.theta_n, v=v, s=s,
-            mat=self.material, dt=self.dt, dx=self.dx,
+            mat=self.material, dt=self.rate, dx=self.dx,
             ds_cool=self.cooling_measure(),
             h=self.h, theta_ext=self.T_ext, sw=self.switches, fbar=self._jbar)
         self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
@@ -148,6 +153,22 @@ class SkinProblem:
         if ph.mechanics:
             return self.w, theta0, self.w_n, theta0, ufl.TestFunction(self.W), None
         return zero_u, self.w, zero_u, self.w_n, None, ufl.TestFunction(self.W)
+
+    def _time_rate(self):
+        """Δt (backward Euler), or the BDF2 coefficients with the state two levels back."""
+        if not self.bdf2:
+            return self.dt
+        ph = self.cfg.physics
+        zero_u = fem.Constant(self.mesh, PETSc.ScalarType((0.0, 0.0, 0.0)))
+        if ph.mechanics and ph.temperature:
+            u_nm1, T_nm1 = ufl.split(self.w_nm1)
+        elif ph.mechanics:
+            u_nm1, T_nm1 = self.w_nm1, self.material.theta0
+        else:
+            u_nm1, T_nm1 = zero_u, self.w_nm1
+        one = PETSc.ScalarType(1.0 / self.cfg.time.dt_initial)
+        return BDF2Rate(fem.Constant(self.mesh, one), fem.Constant(self.mesh, 0.0 * one),
+                        u_nm1, T_nm1)
 
     def cooling_measure(self):
         """Newton cooling acts on the top face outside the indenter data, if enabled."""
@@ -204,13 +225,23 @@ class SkinProblem:
     def initialise(self):
         """u = 0, ϑ = T_initial (default ϑ_core) everywhere (and J̄ consistent with both)."""
         J_bar0 = self._initial_J_bar() if self.fields.J_space is not None else None
-        for f in (self.w, self.w_n, self.w_nm1):
+        for f in self.history():
             f.x.array[:] = 0.0
             if self.fields.T_space is not None:
                 self._T_dofs_set(f, self.cfg.T_initial)
             if J_bar0 is not None:
                 f.x.array[self._maps["Jbar"]] = J_bar0
             f.x.scatter_forward()
+
+    def history(self) -> list:
+        """The state and its history, newest first: w, w_n, w_{n−1} (, w_{n−2})."""
+        out = [self.w, self.w_n, self.w_nm1]
+        return out + [self.w_nm2] if self.w_nm2 is not None else out
+
+    def state_blocks(self) -> dict:
+        """{"u", "T": local owned dof indices in W} of the fields solved (no J̄)."""
+        n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+        return {k: m[m < n_owned] for k, m in self._maps.items() if k in ("u", "T")}
 
     def _initial_J_bar(self):
         """J̄ of u = 0 at ϑ = T_initial: the average of 1/J_ϑ (1 if T_initial = ϑ_core)."""
@@ -236,14 +267,23 @@ class SkinProblem:
     def _T_dofs_set(self, f, value):
         f.x.array[self._maps["T"]] = value
 
-    def set_time(self, t: float, dt: float):
-        """Boundary data and Δt for the step that ends at time ``t``."""
+    def set_time(self, t: float, dt: float, dt_prev: float | None = None) -> int:
+        """Boundary data and Δt for the step that ends at time ``t``.
+
+        With BDF2, ``dt_prev`` (the step before; None: no history) sets its coefficients.
+        Returns the order of the step's formula (1: backward Euler, 2: BDF2).
+        """
         self.t = t
         self.dt.value = dt
+        order = 1
+        if self.bdf2:
+            a0, a2, order = bdf_coefficients(dt, dt_prev)
+            self.rate.a0.value, self.rate.a2.value = a0, a2
         self.depth.value = indenter_depth(self.cfg.indenter, t)
         if self.fields.u_space is not None:
             self._uz.value = -indenter_depth(self.cfg.indenter, t)
         self.T_patch.value = patch_temperature(self.cfg.indenter, t)
+        return order
 
     def predict(self, dt: float, dt_prev: float | None):
         """Initial guess of a step: linear extrapolation w_n + dt/dt_prev (w_n − w_{n−1})."""
@@ -253,7 +293,9 @@ class SkinProblem:
         self.w.x.scatter_forward()
 
     def commit(self):
-        """Accept the step: w_{n-1} <- w_n <- w."""
+        """Accept the step: (w_{n-2} <-) w_{n-1} <- w_n <- w."""
+        if self.w_nm2 is not None:
+            self.w_nm2.x.array[:] = self.w_nm1.x.array
         self.w_nm1.x.array[:] = self.w_n.x.array
         self.w_n.x.array[:] = self.w.x.array
 

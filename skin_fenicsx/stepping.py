@@ -1,8 +1,11 @@
-"""The time loop: backward Euler steps that land on every breakpoint, with cutbacks.
+"""The time loop: backward Euler or BDF2 steps that land on every breakpoint.
 
 The stepper restores the last good state and halves Δt after a failed Newton solve, a
 NaN/Inf residual or an inverted element (J <= 0 at a quadrature point), and stops with
-:class:`ConvergenceFailure` naming time, step and reason when it cannot go on.  Outputs,
+:class:`ConvergenceFailure` naming time, step and reason when it cannot go on.  With a
+tolerance (``time.tol_T``, ``time.tol_u``) every step's local error is estimated
+(:mod:`skin_fenicsx.timescheme`): a step over the tolerance is rejected and retried
+smaller, and the next step size follows the estimate.  Outputs,
 statistics, checkpoints and monitors are observers (:mod:`skin_fenicsx.observers`),
 called at fixed points of every step.
 """
@@ -20,6 +23,7 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from . import compat
+from .timescheme import ErrorEstimator, next_step
 
 __all__ = ["ConvergenceFailure", "StepRecord", "TimeStepper", "min_jacobian"]
 
@@ -62,6 +66,9 @@ class StepRecord:
     assemble: float
     solve: float
     min_J: float | None
+    error: float | None = None  # weighted local error estimate (<= 1: within tolerance)
+    order: int = 1  # of the step's formula
+    rejected: int = 0  # attempts rejected by the error estimate
 
 
 class TimeStepper:
@@ -92,17 +99,22 @@ class TimeStepper:
         self.check_J = check_J
         self.q = quadrature_degree
         self.dt_prev: float | None = None
+        self.dt_prev2: float | None = None  # the step before dt_prev (BDF2's estimate)
         self.dt_next: float | None = None
         self.total_cutbacks = 0
+        self.adaptive = getattr(tspec, "tol_T", None) is not None or \
+            getattr(tspec, "tol_u", None) is not None
+        self._estimator = None
 
     # ------------------------------------------------------------------ state
     def state(self) -> dict:
         """The stepper's history (for checkpoints)."""
-        return dict(dt_prev=self.dt_prev, dt_next=self.dt_next)
+        return dict(dt_prev=self.dt_prev, dt_prev2=self.dt_prev2, dt_next=self.dt_next)
 
     def load_state(self, state: dict) -> None:
         """Restore :meth:`state`."""
         self.dt_prev, self.dt_next = state["dt_prev"], state["dt_next"]
+        self.dt_prev2 = state.get("dt_prev2")
 
     # ------------------------------------------------------------------- loop
     def _next_stop(self, t):
@@ -121,7 +133,11 @@ class TimeStepper:
 
     def _attempt(self, t_new, dt, observers):
         p = self.problem
-        p.set_time(t_new, dt)
+        if getattr(p, "bdf2", False):  # a multistep formula needs the step before
+            self._order = p.set_time(t_new, dt, self.dt_prev)
+        else:
+            p.set_time(t_new, dt)
+            self._order = 1
         if self.tspec.predictor:
             p.predict(dt, self.dt_prev)
         else:
@@ -137,29 +153,66 @@ class TimeStepper:
             return res, minJ, f"inverted element (min J = {minJ:.3g})"
         return res, minJ, None
 
-    def _solve_step(self, t, h, step, observers):
-        """One accepted step from ``t``: (result, min J, Δt taken, cutbacks)."""
+    def _error(self, h: float) -> float | None:
+        """The weighted local error of the converged step of size ``h`` (None: no error
+        control, or not yet the history the estimate needs)."""
+        if not self.adaptive:
+            return None
+        q, past = self._order, [self.dt_prev, self.dt_prev2][:self._order]
+        hist = self.problem.history()
+        if any(dh is None for dh in past) or len(hist) < q + 2:
+            return None
+        if self._estimator is None:
+            self._estimator = ErrorEstimator(self.problem.state_blocks(), self.tspec,
+                                             self.problem.cfg.T_core,
+                                             self.problem.mesh.comm)
+        errs = self._estimator(q, h, past, hist[0].x.array, [f.x.array for f in hist[1:]])
+        return max(errs.values()) if errs else None
+
+    def _fail(self, t, h, step, why, cut, rejected):
         ts = self.tspec
-        cut = 0
+        if cut > ts.max_cutbacks:
+            limit = f"time.max_cutbacks = {ts.max_cutbacks} reached"
+        elif rejected > 50:
+            limit = "50 steps in a row over the error tolerance"
+        elif rejected:
+            limit = f"the error estimate asks for dt below time.dt_min = {ts.dt_min:g} s"
+        else:
+            limit = f"halving dt again would pass time.dt_min = {ts.dt_min:g} s"
+        raise ConvergenceFailure(t, step + 1, h, why, cutbacks=max(cut - 1, 0), limit=limit)
+
+    def _solve_step(self, t, h, step, observers):
+        """One accepted step from ``t``: (result, min J, Δt taken, cutbacks, error,
+        rejections by the error estimate)."""
+        ts = self.tspec
+        cut = rejected = 0
         while True:
             res, minJ, why = self._attempt(t + h, h, observers)
-            if why is None:
-                return res, minJ, h, cut
+            err = self._error(h) if why is None else None
+            if why is None and (err is None or err <= 1.0):
+                return res, minJ, h, cut, err, rejected
             self.problem.restore()
+            if why is None:  # converged, but over the tolerance
+                why = f"local time error {err:.3g} times the tolerance"
+                rejected += 1
+                h_new = next_step(h, err, self._order, ts.safety, 1.0)
+            else:
+                cut += 1
+                self.total_cutbacks += 1
+                h_new = h / 2
             for obs in observers:
                 obs.on_reject(t, h, why)
-            cut += 1
-            self.total_cutbacks += 1
-            if cut > ts.max_cutbacks or h / 2 < ts.dt_min:
-                limit = (f"time.max_cutbacks = {ts.max_cutbacks} reached"
-                         if cut > ts.max_cutbacks else
-                         f"halving dt again would pass time.dt_min = {ts.dt_min:g} s")
-                raise ConvergenceFailure(t, step + 1, h, why, cutbacks=cut - 1, limit=limit)
-            h = h / 2
+            if cut > ts.max_cutbacks or h_new < ts.dt_min or rejected > 50:
+                self._fail(t, h, step, why, cut, rejected if why.startswith("local") else 0)
+            h = h_new
 
-    def _grow(self, dt, h, res, cut):
+    def _grow(self, dt, h, res, cut, err):
         """The step size to try next after a step of ``h`` (``dt`` was asked for)."""
         ts = self.tspec
+        if self.adaptive:
+            if err is None:  # no estimate yet: keep the step
+                return min(h if cut else dt, ts.dt_max)
+            return min(next_step(h, err, self._order, ts.safety, ts.growth), ts.dt_max)
         base = dt if cut == 0 else h  # a step trimmed to land on a stop keeps dt
         easy = res.iterations <= ts.easy_newton and cut == 0
         return min(base * ts.growth, ts.dt_max) if easy else base
@@ -188,15 +241,17 @@ class TimeStepper:
             obs.start(t, step)
         while t < ts.t_end - 1e-12:
             wall0 = _time.perf_counter()
-            res, minJ, h, cut = self._solve_step(t, self._step_size(t, dt), step, observers)
+            res, minJ, h, cut, err, rejected = self._solve_step(
+                t, self._step_size(t, dt), step, observers)
             self.problem.commit()
             t, step = t + h, step + 1
-            self.dt_prev = h
-            dt = self.dt_next = self._grow(dt, h, res, cut)
+            self.dt_prev2, self.dt_prev = self.dt_prev, h
+            dt = self.dt_next = self._grow(dt, h, res, cut, err)
             rec = StepRecord(step=step, t=t, dt=h, newton=res.iterations,
                              linear=res.linear_iterations, cutbacks=cut,
                              wall=_time.perf_counter() - wall0, assemble=res.assemble_time,
-                             solve=res.solve_time, min_J=minJ)
+                             solve=res.solve_time, min_J=minJ, error=err,
+                             order=self._order, rejected=rejected)
             for obs in observers:
                 obs.on_step(rec)
             if should_stop is not None and should_stop():

@@ -39,7 +39,8 @@ import ufl
 from . import constitutive as cm
 from .config import Physics
 
-__all__ = ["Material", "Switches", "FBarFields", "vertex_measure", "coupled_residual"]
+__all__ = ["Material", "Switches", "FBarFields", "BDF2Rate", "vertex_measure",
+           "coupled_residual"]
 
 #: Reference-cell volumes (basix reference cells) for the vertex rule.
 _REFERENCE_VOLUME = {"interval": 1.0, "triangle": 0.5, "tetrahedron": 1.0 / 6.0,
@@ -69,6 +70,28 @@ class Material:
 
 #: The physics switches of a scene are the residual's switches (one record, in config).
 Switches = Physics
+
+
+@dataclass(frozen=True)
+class BDF2Rate:
+    """The time derivative at t_{n+1} of variable-step BDF2, passed as ``dt``.
+
+    ẏ ≈ a0 (y − y_n) − a2 (y_n − y_{n−1}), with a0 = (1 + 2ω)/(Δt (1 + ω)) and
+    a2 = ω²/(Δt (1 + ω)), ω = Δt/Δt_prev; a0 = 1/Δt, a2 = 0 is backward Euler (the first
+    step).  The coefficients are constants set every step (:mod:`skin_fenicsx.timescheme`);
+    ``u_nm1``, ``theta_nm1`` are the state two levels back.
+    """
+    a0: Any
+    a2: Any
+    u_nm1: Any
+    theta_nm1: Any
+
+
+def _rate(dt, y, y_n, y_nm1):
+    """(y − y_n)/Δt for a Δt constant (backward Euler), the BDF2 difference otherwise."""
+    if isinstance(dt, BDF2Rate):
+        return dt.a0 * (y - y_n) - dt.a2 * (y_n - y_nm1)
+    return (y - y_n) / dt
 
 
 @dataclass(frozen=True)
@@ -148,7 +171,8 @@ def _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat, volumetr
     if volumetric == "fbar":
         J_theta_n = cm.thermal_volume_change(theta_n, mat.alpha, mat.theta0)
         F_n = cm.fbar(F_n, fbar.J_bar_n * J_theta_n)
-    H_e = cm.thermoelastic_heating(P_m, th, (F_m - F_n) / dt)
+    F_nm1 = ufl.Identity(len(u)) + ufl.grad(dt.u_nm1) if isinstance(dt, BDF2Rate) else None
+    H_e = cm.thermoelastic_heating(P_m, th, _rate(dt, F_m, F_n, F_nm1))
     heating["thermoelastic"] = -H_e
     return form + H_e * s * dx
 
@@ -178,7 +202,8 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     v, s
         Their test functions (None for a field that is not solved).
     mat, sw, dt, dx
-        Material coefficients, physics switches, time step, cell measure.
+        Material coefficients, physics switches, time step (a constant: backward Euler;
+        a :class:`BDF2Rate`: BDF2), cell measure.
     ds_cool, h, theta_ext
         Cooled boundary measure (or None), film coefficient, ambient temperature.
     body_force, extra_supply, flux_data, ds_flux
@@ -195,6 +220,8 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     F, J, C = cm.kinematics(u)
     th = ufl.variable(theta)
     volumetric = getattr(sw, "volumetric", "standard")
+    if volumetric == "fbar" and isinstance(dt, BDF2Rate):
+        raise ValueError("BDF2 is not available with the F-bar option (J̄ has no history)")
     J_theta = cm.thermal_volume_change(theta, mat.alpha, mat.theta0)
     F_m, P_m, P = _stresses(F, J_theta, th, mat, volumetric, fbar)
     form = 0
@@ -204,7 +231,11 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     if s is not None:
         Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
         dx_c = vertex_measure(dx) if getattr(sw, "lumped_capacity", False) else dx
-        form += mat.c_F * (th - theta_n) / dt * s * dx_c - ufl.inner(Q, ufl.grad(s)) * dx
+        if isinstance(dt, BDF2Rate):
+            capacity = mat.c_F * _rate(dt, th, theta_n, dt.theta_nm1)
+        else:
+            capacity = mat.c_F * (th - theta_n) / dt
+        form += capacity * s * dx_c - ufl.inner(Q, ufl.grad(s)) * dx
         form = _heat_sources(form, th, J, s, dx, mat, sw, heating)
         if extra_supply is not None:
             form -= extra_supply * s * dx
