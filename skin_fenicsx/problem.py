@@ -238,10 +238,18 @@ class SkinProblem:
         out = [self.w, self.w_n, self.w_nm1]
         return out + [self.w_nm2] if self.w_nm2 is not None else out
 
-    def state_blocks(self) -> dict:
-        """{"u", "T": local owned dof indices in W} of the fields solved (no J̄)."""
+    def state_blocks(self, free_only: bool = False) -> dict:
+        """{"u", "T": local owned dof indices in W} of the fields solved (no J̄).
+
+        ``free_only``: without the dofs of Dirichlet conditions (data, not solution).
+        """
         n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
-        return {k: m[m < n_owned] for k, m in self._maps.items() if k in ("u", "T")}
+        out = {k: m[m < n_owned] for k, m in self._maps.items() if k in ("u", "T")}
+        if free_only:
+            fixed = [bc.dof_indices()[0][:bc.dof_indices()[1]] for bc in self.bcs]
+            fixed = np.concatenate(fixed) if fixed else np.zeros(0, dtype=np.int32)
+            out = {k: np.setdiff1d(m, fixed) for k, m in out.items()}
+        return out
 
     def _initial_J_bar(self):
         """J̄ of u = 0 at ϑ = T_initial: the average of 1/J_ϑ (1 if T_initial = ϑ_core)."""

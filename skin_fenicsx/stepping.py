@@ -163,7 +163,7 @@ class TimeStepper:
         if any(dh is None for dh in past) or len(hist) < q + 2:
             return None
         if self._estimator is None:
-            self._estimator = ErrorEstimator(self.problem.state_blocks(), self.tspec,
+            self._estimator = ErrorEstimator(self.problem.state_blocks(free_only=True), self.tspec,
                                              self.problem.cfg.T_core,
                                              self.problem.mesh.comm)
         errs = self._estimator(q, h, past, hist[0].x.array, [f.x.array for f in hist[1:]])

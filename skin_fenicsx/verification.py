@@ -40,11 +40,13 @@ from . import constitutive as cm
 from .config import SolverSpec
 from .observers import Observer
 from .solver import NewtonSolver
-from .weakform import Material, Switches, coupled_residual
+from .timescheme import bdf_coefficients
+from .weakform import BDF2Rate, Material, Switches, coupled_residual
 
 __all__ = ["MMSParameters", "MMS_PARAMETERS", "MMS_SOLVER", "smooth_solution",
            "affine_solution", "manufactured_data", "ManufacturedProblem", "unit_cube",
-           "observed_rates", "spatial_level", "spatial_study", "temporal_study", "taylor_test",
+           "observed_rates", "spatial_level", "spatial_study", "temporal_study", "step_times",
+           "taylor_test",
            "newton_orders", "quadratic_tail", "deformed_heated_state", "tangent_check",
            "energy_balance", "EnergyLedger", "block_indices", "global_sum", "dirichlet_reaction"]
 
@@ -196,10 +198,14 @@ class ManufacturedProblem:
 
     def __init__(self, mesh, exact=smooth_solution, mode="spatial", dt=1.0, t0=0.0,
                  quadrature_degree=2, params: MMSParameters = MMS_PARAMETERS,
-                 sw: Switches = ALL_TERMS, solver: SolverSpec = MMS_SOLVER):
+                 sw: Switches = ALL_TERMS, solver: SolverSpec = MMS_SOLVER,
+                 scheme: str = "be"):
         if mode not in ("spatial", "temporal"):
             raise ValueError(f"mode {mode!r} is not 'spatial' or 'temporal'")
+        if scheme not in ("be", "bdf2") or (scheme == "bdf2" and mode != "temporal"):
+            raise ValueError(f"scheme {scheme!r}: 'be', or 'bdf2' in temporal mode")
         self.mesh, self.exact, self.mode, self.params = mesh, exact, mode, params
+        self.scheme, self._dt_prev = scheme, None
         self.t_old, self.t_new, self.dt = self._const(t0), self._const(t0 + dt), self._const(dt)
         self._spaces()
         self.X = ufl.SpatialCoordinate(mesh)
@@ -224,7 +230,7 @@ class ManufacturedProblem:
         el_u = compat.lagrange_element(cell, 1, shape=(3,))
         el_T = compat.lagrange_element(cell, 1)
         self.W = W = compat.function_space(self.mesh, compat.mixed_element([el_u, el_T]))
-        self.w, self.w_n = fem.Function(W), fem.Function(W)
+        self.w, self.w_n, self.w_nm1 = fem.Function(W), fem.Function(W), fem.Function(W)
         self.V_u, self.map_u = W.sub(0).collapse()
         self.V_T, self.map_T = W.sub(1).collapse()
 
@@ -268,9 +274,12 @@ class ManufacturedProblem:
         self.data = data
         u, theta = ufl.split(self.w)
         v, s = ufl.TestFunctions(self.W)
+        self.rate = self.dt
+        if self.scheme == "bdf2":
+            self.rate = BDF2Rate(self._const(1.0), self._const(0.0), *ufl.split(self.w_nm1))
         form, self.diagnostics = coupled_residual(
             u=u, theta=theta, u_n=previous[0], theta_n=previous[1], v=v, s=s, mat=mat,
-            dt=self.dt, dx=dx, ds_cool=ds(TOP), h=h, theta_ext=T_ext, sw=sw,
+            dt=self.rate, dx=dx, ds_cool=ds(TOP), h=h, theta_ext=T_ext, sw=sw,
             body_force=data["body_force"], extra_supply=data["supply"],
             flux_data=data["flux"], ds_flux=ds(TOP))
         self.residual = form - ufl.inner(data["traction"], v) * ds(TOP)
@@ -307,9 +316,12 @@ class ManufacturedProblem:
         self._interpolate_exact(keep)
 
     def step(self, t_new: float):
-        """One backward-Euler step to ``t_new`` from the state in ``w_n``."""
+        """One step to ``t_new`` from the state in ``w_n`` (BDF2: and ``w_nm1``; its first
+        step is backward Euler)."""
         dt = t_new - float(self.t_old.value)
         self.dt.value = dt
+        if self.scheme == "bdf2":
+            self.rate.a0.value, self.rate.a2.value, _ = bdf_coefficients(dt, self._dt_prev)
         self._interpolate_exact(t_new)
         self.w.x.array[:] = self.w_n.x.array
         self.w.x.scatter_forward()
@@ -317,8 +329,10 @@ class ManufacturedProblem:
         if not res.converged:
             raise RuntimeError(f"MMS Newton did not converge at t = {t_new}: {res.reason}")
         self.histories.append(res.history)
+        self.w_nm1.x.array[:] = self.w_n.x.array
         self.w_n.x.array[:] = self.w.x.array
         self.t_old.value = t_new
+        self._dt_prev = dt
         return res
 
     def errors(self, degree: int = 6) -> dict:
@@ -398,16 +412,36 @@ def spatial_study(cell_type: str, sizes=(2, 4, 8, 16), **kw) -> list[dict]:
     return [spatial_level(n, cell_type, **kw) for n in sizes]
 
 
+def step_times(m: int, t_end: float, pattern: str = "uniform") -> np.ndarray:
+    """The m step end times of a step pattern on (0, t_end].
+
+    ``uniform``: equal steps; ``alternating``: steps in the ratio 1 : 2 : 1 : 2 ... (the
+    size changes by a factor of 2 at every step; m even).
+    """
+    if pattern == "uniform":
+        widths = np.ones(m)
+    elif pattern == "alternating":
+        widths = np.tile([1.0, 2.0], m // 2 + 1)[:m]
+    else:
+        raise ValueError(f"step pattern {pattern!r} is not 'uniform' or 'alternating'")
+    return t_end * np.cumsum(widths) / widths.sum()
+
+
 def temporal_study(n: int = 8, steps=(4, 8, 16, 32), t_end: float = 1.0,
-                   cell_type: str = "hexahedron", comm=MPI.COMM_WORLD) -> list[dict]:
-    """Backward Euler on a fixed mesh with the affine-in-space solution: errors at t_end."""
+                   cell_type: str = "hexahedron", comm=MPI.COMM_WORLD, scheme: str = "be",
+                   pattern: str = "uniform") -> list[dict]:
+    """Time steps on a fixed mesh with the affine-in-space solution (no space error):
+    errors at t_end; ``dt`` is the largest step of each run."""
     rows = []
     mesh = unit_cube(n, cell_type, comm)
     for m in steps:
-        prob = ManufacturedProblem(mesh, affine_solution, mode="temporal", dt=t_end / m)
-        for k in range(1, m + 1):
-            prob.step(t_end * k / m)
-        rows.append(dict(steps=m, dt=t_end / m, **prob.errors()))
+        times = step_times(m, t_end, pattern)
+        dt_max = float(np.max(np.diff(np.concatenate([[0.0], times]))))
+        prob = ManufacturedProblem(mesh, affine_solution, mode="temporal", dt=times[0],
+                                   scheme=scheme)
+        for t in times:
+            prob.step(float(t))
+        rows.append(dict(steps=m, dt=dt_max, **prob.errors()))
         prob.destroy()
     return rows
 

@@ -1,0 +1,176 @@
+"""Time schemes and error control: BDF2 order 2 on uniform and varying steps (MMS), the
+Milne error constants, the local error estimate against the true local error (erfc
+case), rejected steps leave the state untouched, an adaptive run resumes exactly."""
+
+from __future__ import annotations
+
+import os
+import signal
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from conftest import CONFIGS, coarse
+from skin_fenicsx import verification as V
+from skin_fenicsx.config import load_config
+from skin_fenicsx.observers import Observer, StepRecorder
+from skin_fenicsx.rundir import RunDirectory
+from skin_fenicsx.scene import SceneInterrupted, build_problem, build_solvers, run_scene
+from skin_fenicsx.timescheme import (ErrorEstimator, bdf_coefficients, extrapolation_weights,
+                                     milne_factor)
+
+COMM = MPI.COMM_WORLD
+
+
+def _time(cfg, **kw):
+    return replace(cfg, time=replace(cfg.time, **kw))
+
+
+# ------------------------------------------------------------------- MMS in time
+@pytest.mark.parametrize("pattern", ["uniform", "alternating"])
+@pytest.mark.parametrize("scheme,order", [("bdf2", 2.0), ("be", 1.0)])
+def test_mms_converges_at_the_order_of_the_scheme(scheme, order, pattern):
+    """Affine-in-space exact solution (no space error): the error at t = 1 s falls at the
+    scheme's order, also when every step is twice or half the one before."""
+    rows = V.temporal_study(n=2, steps=(8, 16, 32), scheme=scheme, pattern=pattern)
+    dts = [r["dt"] for r in rows]
+    for key in ("u_L2", "T_L2"):
+        rates = V.observed_rates(dts, [r[key] for r in rows])
+        assert abs(rates[-1] - order) < 0.1, (key, rates)
+
+
+def test_alternating_steps_change_size_by_a_factor_of_two():
+    t = V.step_times(8, 1.0, "alternating")
+    h = np.diff(np.concatenate([[0.0], t]))
+    assert t[-1] == pytest.approx(1.0) and np.allclose(h[1:] / h[:-1], [2, 0.5] * 3 + [2])
+
+
+# ------------------------------------------------------------- coefficients
+def test_bdf2_coefficients_differentiate_quadratics_exactly():
+    for h, hp in ((0.1, 0.1), (0.2, 0.1), (0.05, 0.2)):
+        a0, a2, order = bdf_coefficients(h, hp)
+        for y, dy in ((lambda t: 3 + 2 * t, lambda t: 2.0), (lambda t: t * t, lambda t: 2 * t)):
+            approx = a0 * (y(h) - y(0.0)) - a2 * (y(0.0) - y(-hp))
+            assert approx == pytest.approx(dy(h), rel=1e-12) and order == 2
+    assert bdf_coefficients(0.1, None) == (10.0, 0.0, 1)
+
+
+def test_milne_factors_on_constant_steps_are_the_textbook_ones():
+    assert milne_factor(1, 1.0, [1.0]) == pytest.approx(1 / 3)  # BE, linear prediction
+    assert milne_factor(2, 0.3, [0.3, 0.3]) == pytest.approx(2 / 11)  # BDF2, quadratic
+
+
+@pytest.mark.parametrize("steps", [(0.01, 0.01, 0.01), (0.02, 0.01, 0.005),
+                                   (0.005, 0.01, 0.02)])
+def test_the_estimate_is_the_local_error_of_a_scalar_ode(steps):
+    """y' = y on exact history: the estimate approaches BDF2's true local error."""
+    h, hp, hpp = steps
+    t = np.array([0.0, -hp, -hp - hpp])
+    a0, a2, _ = bdf_coefficients(h, hp)
+    y_n, y_nm1 = np.exp(t[0]), np.exp(t[1])
+    y_c = (a0 * y_n + a2 * (y_n - y_nm1)) / (a0 - 1.0)  # a0 (y − y_n) − a2 (...) = y
+    y_p = np.dot(extrapolation_weights(t, h), np.exp(t))
+    estimate = milne_factor(2, h, [hp, hpp]) * (y_c - y_p)
+    assert estimate / (y_c - np.exp(h)) == pytest.approx(1.0, abs=0.05)
+
+
+# ------------------------------------------------- estimate against true local error
+@pytest.fixture(scope="module")
+def erfc_reference():
+    """The erfc case (one layer, surface stepped to 90 °C) by BDF2 with Δt = 5e-4 s: states
+    at 0.17, 0.19, 0.20 and 0.22 s (the time error of these is ~1e-7 K)."""
+    cfg = _time(load_config(CONFIGS / "verification" / "erfc_transient.yaml"), scheme="bdf2",
+                t_end=0.22, dt_max=5e-4, dt_initial=5e-4)
+    problem = build_problem(cfg)
+    newton, stepper = build_solvers(problem, cfg)
+    times = (0.17, 0.19, 0.2, 0.22)
+    stepper.breakpoints = sorted(set(stepper.breakpoints) | set(times))
+    states = {}
+
+    class Grab(Observer):
+        def on_step(self, rec):
+            for t in times:
+                if abs(rec.t - t) < 1e-9:
+                    states[t] = problem.w.x.array.copy()
+
+    stepper.run(0.0, 5e-4, observers=[Grab()])
+    return cfg, problem, newton, states
+
+
+@pytest.mark.parametrize("order", [2, 1])
+def test_estimate_tracks_the_true_local_error_within_a_factor_of_3(erfc_reference, order):
+    cfg, p, newton, ref = erfc_reference
+    p.w_n.x.array[:], p.w_nm1.x.array[:] = ref[0.2], ref[0.19]
+    p.w_nm2.x.array[:] = ref[0.17]
+    p.w.x.array[:] = ref[0.2]
+    p.set_time(0.22, 0.02, 0.01 if order == 2 else None)  # h = 0.02 after 0.01 after 0.02
+    assert newton.solve().converged
+    free = p.state_blocks(free_only=True)
+
+    class K:  # tolerance 1 K: the weighted error is the error in kelvin
+        tol_T, tol_u, tol_rel = 1.0, None, 0.0
+
+    est = ErrorEstimator(free, K, cfg.T_core, COMM)(
+        order, 0.02, [0.01, 0.02], p.w.x.array, [ref[0.2], ref[0.19], ref[0.17]])["T"]
+    local = np.abs(p.w.x.array - ref[0.22])[free["T"]]
+    true = COMM.allreduce(float(local.max()) if local.size else 0.0, op=MPI.MAX)
+    assert true > 1e-4  # a step with a real error, far above the reference's
+    assert 1 / 3 <= est / true <= 3, (est, true)
+
+
+# ----------------------------------------------------------- rejected steps
+def test_a_rejected_step_leaves_the_state_bitwise_as_before():
+    cfg = _time(coarse(load_config(CONFIGS / "demo.yaml"), t_end=2.0), scheme="bdf2",
+                dt_initial=0.05, dt_max=1.0, tol_T=0.02, tol_u=1e-3, growth=4.0)
+    problem = build_problem(cfg)
+    newton, stepper = build_solvers(problem, cfg)
+    saved, checked = {}, []
+
+    class Watch(Observer):
+        def start(self, t, step):
+            self.on_step(None)
+
+        def on_step(self, rec):
+            saved["arrays"] = [f.x.array.copy() for f in problem.history()]
+
+        def on_reject(self, t, dt, reason):
+            now = [f.x.array for f in problem.history()]
+            checked.append(reason)
+            assert np.array_equal(now[0], saved["arrays"][1])  # w restored to w_n
+            for a, b in zip(now[1:], saved["arrays"][1:]):
+                assert np.array_equal(a, b)
+
+    rec = StepRecorder()
+    stepper.run(0.0, cfg.time.dt_initial, observers=[Watch(), rec])
+    newton.destroy()
+    assert any("local time error" in r for r in checked), "no step was rejected"
+    assert all(r.error is None or r.error <= 1.0 for r in rec.records)
+    assert max(r.dt for r in rec.records) > 4 * cfg.time.dt_initial  # steps grew
+
+
+# ------------------------------------------------------------ resume, adaptive
+class _StopAfter(Observer):
+    """Sends this process SIGTERM after ``n`` steps (the run then checkpoints and stops)."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def on_step(self, rec):
+        if rec.step == self.n:
+            os.kill(os.getpid(), signal.SIGTERM)
+
+
+@pytest.mark.serial
+def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(tmp_path):
+    cfg = _time(coarse(load_config(CONFIGS / "demo.yaml"), t_end=3.0), scheme="bdf2",
+                dt_initial=0.05, dt_max=1.0, tol_T=0.05, tol_u=1e-3)
+    cfg = replace(cfg, output=replace(cfg.output, checkpoint_every=0))
+    run_scene(cfg, tmp_path / "full", quiet=True)
+    with pytest.raises(SceneInterrupted):
+        run_scene(cfg, tmp_path / "part", quiet=True, observers=[_StopAfter(6)])
+    run_scene(cfg, tmp_path / "part", quiet=True, resume=True)
+    a, b = RunDirectory(tmp_path / "part").probes(), RunDirectory(tmp_path / "full").probes()
+    assert len(a.t) == len(b.t) > 8 and np.allclose(a.t, b.t, rtol=0, atol=1e-12)
+    assert np.abs(a.values - b.values).max() < 1e-3 * cfg.time.tol_T
