@@ -24,12 +24,12 @@ import numpy as np
 
 from .config import Config
 from .logs import get_logger
-from .output import FieldWriter, ProbeTable
+from .output import FieldWriter, ProbeTable, atomic_write_text
 from .points import PointEvaluator
 from .sections import SectionSampler
 
 __all__ = ["Observer", "StepRecorder", "RunStatistics", "ProbeOutput", "FieldOutput",
-           "ProgressLine", "probe_points", "probe_labels"]
+           "StepTable", "ProgressLine", "probe_points", "probe_labels"]
 
 log = get_logger("run")
 
@@ -100,7 +100,8 @@ class RunStatistics(Observer):
 
     def __init__(self):
         self.stats = dict(steps=0, newton=0, linear=0, cutbacks=0, assemble=0.0, solve=0.0,
-                          min_J=None)  # None until a step with mechanics reports one
+                          min_J=None,  # None until a step with mechanics reports one
+                          error_rejects=0, max_error=None)  # with time error control
         self.rejected = 0
         self.t, self.step = 0.0, 0
 
@@ -119,6 +120,9 @@ class RunStatistics(Observer):
             s[key] += value
         if rec.min_J is not None:
             s["min_J"] = rec.min_J if s["min_J"] is None else min(s["min_J"], rec.min_J)
+        s["error_rejects"] = s.get("error_rejects", 0) + rec.rejected
+        if rec.error is not None:
+            s["max_error"] = max(rec.error, s.get("max_error") or 0.0)
         self.t, self.step = rec.t, rec.step
 
     def state(self):
@@ -208,6 +212,34 @@ class FieldOutput(Observer):
         self.snapshots.update(state)
 
 
+class StepTable(Observer):
+    """``steps.csv``: one row per accepted step (t, Δt, order, Newton and linear
+    iterations, cutbacks, rejections, weighted error estimate, wall time)."""
+
+    key = "step_rows"
+    COLUMNS = ("step", "t_s", "dt_s", "order", "newton", "linear", "cutbacks", "rejected",
+               "error", "wall_s")
+
+    def __init__(self, path, comm):
+        self.path, self.comm, self.rows = path, comm, []
+
+    def on_step(self, rec):
+        self.rows.append([rec.step, rec.t, rec.dt, rec.order, rec.newton, rec.linear,
+                          rec.cutbacks, rec.rejected, rec.error, rec.wall])
+
+    def finish(self, status, t, step):
+        if self.comm.rank == 0:
+            body = "\n".join(",".join("" if v is None else f"{v:.10g}" for v in r)
+                             for r in self.rows)
+            atomic_write_text(self.path, ",".join(self.COLUMNS) + "\n" + body + "\n")
+
+    def state(self):
+        return dict(rows=self.rows)
+
+    def load_state(self, state):
+        self.rows = [list(r) for r in state.get("rows", [])]
+
+
 class ProgressLine(Observer):
     """One log line per accepted step, with an estimate of the time to finish.
 
@@ -232,6 +264,8 @@ class ProgressLine(Observer):
 
     def on_step(self, rec):
         extra = f" minJ={rec.min_J:.4f}" if rec.min_J is not None else ""
+        if rec.error is not None:  # weighted local error estimate (1 = the tolerance)
+            extra += f"  err={rec.error:.2f} (order {rec.order}, {rec.rejected} rejected)"
         eta = self.eta(rec.t)
         extra += f"  eta={_clock(eta)}" if eta is not None else ""
         log.info(f"  step {rec.step:4d}  t={rec.t:8.3f} s  dt={rec.dt:.4g}  "

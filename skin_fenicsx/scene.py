@@ -16,7 +16,8 @@ from . import __version__, compat, logs
 from .checkpoint import Checkpointer, CheckpointError
 from .config import KELVIN, Config
 from .geometry import block_spec_from_config, create_geometry
-from .observers import FieldOutput, ProbeOutput, ProgressLine, RunStatistics, probe_labels
+from .observers import (FieldOutput, ProbeOutput, ProgressLine, RunStatistics, StepTable,
+                        probe_labels)
 from .output import prepare_run_directory, write_json
 from .problem import SkinProblem
 from .solver import NewtonSolver
@@ -116,9 +117,11 @@ def _plot_figures(outdir: Path, comm) -> None:
 def scene_observers(cfg: Config, problem: SkinProblem, outdir: Path,
                     xdmf_name: str = "fields.xdmf") -> list:
     """The observers of a scene run, in call order: statistics, probe curves, fields
-    and sections, the progress line."""
+    and sections, the step table, the progress line."""
+    comm = problem.mesh.comm
     return [RunStatistics(), ProbeOutput(cfg, problem, outdir / "probes.csv"),
-            FieldOutput(cfg, problem, outdir, xdmf_name), ProgressLine(cfg.time.t_end)]
+            FieldOutput(cfg, problem, outdir, xdmf_name), StepTable(outdir / "steps.csv", comm),
+            ProgressLine(cfg.time.t_end)]
 
 
 def _summary_head(cfg: Config, problem: SkinProblem, comm, resumed_from) -> dict:

@@ -172,5 +172,17 @@ def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(tmp_pat
         run_scene(cfg, tmp_path / "part", quiet=True, observers=[_StopAfter(6)])
     run_scene(cfg, tmp_path / "part", quiet=True, resume=True)
     a, b = RunDirectory(tmp_path / "part").probes(), RunDirectory(tmp_path / "full").probes()
-    assert len(a.t) == len(b.t) > 8 and np.allclose(a.t, b.t, rtol=0, atol=1e-12)
-    assert np.abs(a.values - b.values).max() < 1e-3 * cfg.time.tol_T
+    # the step sizes follow the estimates, which carry the linear solver's tolerance
+    # (the factor refresh is timed): the same steps to 1e-6 s, the same curves to 1 % of
+    # the tolerance
+    assert len(a.t) == len(b.t) > 8 and np.allclose(a.t, b.t, rtol=0, atol=1e-6)
+    assert np.abs(a.values - b.values).max() < 1e-2 * cfg.time.tol_T
+    # steps.csv: every step once, with its error estimate (none for the first two)
+    rows = [np.genfromtxt(tmp_path / d / "steps.csv", delimiter=",", names=True)
+            for d in ("part", "full")]
+    assert np.array_equal(rows[0]["step"], np.arange(1, len(a.t)))
+    assert np.allclose(rows[0]["dt_s"], rows[1]["dt_s"], rtol=1e-5)
+    err = rows[1]["error"]
+    assert np.isnan(err[:2]).all() and np.all(err[2:] <= 1.0)
+    assert RunDirectory(tmp_path / "full").summary()["steps"]["max_error"] == \
+        pytest.approx(np.nanmax(err))
