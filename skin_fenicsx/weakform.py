@@ -94,6 +94,13 @@ def _rate(dt, y, y_n, y_nm1):
     return (y - y_n) / dt
 
 
+def _capacity(c_F, th, theta_n, dt):
+    """c_F ϑ̇ at the new time level (backward Euler: c_F (ϑ − ϑ_n)/Δt)."""
+    if isinstance(dt, BDF2Rate):
+        return c_F * _rate(dt, th, theta_n, dt.theta_nm1)
+    return c_F * (th - theta_n) / dt
+
+
 @dataclass(frozen=True)
 class FBarFields:
     """The F-bar option's volume field: J̄ now and at the last step, and its test function.
@@ -189,6 +196,17 @@ def _momentum(form, P, v, dx, body_force, J_mech, fbar, volumetric: str):
     return form
 
 
+def _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux):
+    """Add Newton cooling on ``ds_cool`` (with the area ratio) and a given flux."""
+    if ds_cool is not None:
+        N = ufl.FacetNormal(ds_cool.ufl_domain())
+        ratio = cm.area_ratio(J, C, N, sw.area_ratio if sw.mechanics else "none")
+        form += cm.newton_cooling_flux(th, h, theta_ext, ratio) * s * ds_cool
+    if flux_data is not None:
+        form += flux_data * s * ds_flux
+    return form
+
+
 def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_cool,
                      h, theta_ext, sw: Switches, body_force=None, extra_supply=None,
                      flux_data=None, ds_flux=None, fbar: FBarFields | None = None):
@@ -231,23 +249,14 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     if s is not None:
         Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
         dx_c = vertex_measure(dx) if getattr(sw, "lumped_capacity", False) else dx
-        if isinstance(dt, BDF2Rate):
-            capacity = mat.c_F * _rate(dt, th, theta_n, dt.theta_nm1)
-        else:
-            capacity = mat.c_F * (th - theta_n) / dt
-        form += capacity * s * dx_c - ufl.inner(Q, ufl.grad(s)) * dx
+        form += _capacity(mat.c_F, th, theta_n, dt) * s * dx_c - ufl.inner(Q, ufl.grad(s)) * dx
         form = _heat_sources(form, th, J, s, dx, mat, sw, heating)
         if extra_supply is not None:
             form -= extra_supply * s * dx
         if sw.thermoelastic_heating and sw.mechanics:
             form = _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat,
                                   volumetric, fbar, heating)
-        if ds_cool is not None:
-            N = ufl.FacetNormal(ds_cool.ufl_domain())
-            ratio = cm.area_ratio(J, C, N, sw.area_ratio if sw.mechanics else "none")
-            form += cm.newton_cooling_flux(th, h, theta_ext, ratio) * s * ds_cool
-        if flux_data is not None:
-            form += flux_data * s * ds_flux
+        form = _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux)
     diagnostics = dict(F=F, J=J, C=C, P=P,
                        sigma=cm.cauchy_stress(P, F), E=cm.green_lagrange(F))
     if volumetric == "fbar":

@@ -2,7 +2,6 @@
 
 import subprocess
 import sys
-import textwrap
 from dataclasses import is_dataclass
 
 import pytest
@@ -32,14 +31,16 @@ CASES = {
     "zero heat capacity": ("layers: [{name: dermis, c: 0.0}]\n", ["layers[0].c", "0.0"]),
     "zero time step": ("time: {dt_max: 0}\n", ["time.dt_max", "0.0", "positive"]),
     "negative time step": ("time: {dt_initial: -0.1}\n", ["time.dt_initial", "-0.1"]),
-    "temperature below 0 K": ("surface: {T_ext: -300}\n", ["surface.T_ext", "-300", "absolute zero"]),
+    "temperature below 0 K": ("surface: {T_ext: -300}\n",
+                              ["surface.T_ext", "-300", "absolute zero"]),
     "core temperature below 0 K": ("T_core: -274\n", ["T_core", "-274", "absolute zero"]),
     "patch larger than block": ("indenter: {half_width: 13.0}\n",
                                 ["indenter.half_width", "13.0", "does not fit"]),
     "stages out of order": ("indenter: {t_press: 30.0, t_release: 20.0}\n",
                             ["indenter.t_release", "20.0", "after stage I"]),
     "wrong type string for number": ("time: {dt_max: fast}\n", ["time.dt_max", "'fast'", "number"]),
-    "wrong type bool": ("physics: {mechanics: 'yes'}\n", ["physics.mechanics", "'yes'", "true or false"]),
+    "wrong type bool": ("physics: {mechanics: 'yes'}\n",
+                        ["physics.mechanics", "'yes'", "true or false"]),
     "wrong type integer": ("mesh: {patch_cells: 2.5}\n", ["mesh.patch_cells", "2.5", "integer"]),
     "section not a mapping": ("time: 5\n", ["time", "5", "mapping"]),
     "layers not a list": ("layers: dermis\n", ["layers", "'dermis'", "list"]),
