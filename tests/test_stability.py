@@ -9,21 +9,19 @@
 * ``physics.lumped_capacity``: a diagonal capacity matrix on hexahedra and tetrahedra,
   and the discrete maximum principle of a 1D thermal shock that the consistent matrix
   violates.
-* The fast cases of ``scripts/stress_cases.py``.
+* The fast hard cases and the criteria of :mod:`skin_fenicsx.evidence.stability`, and
+  a smoke run of ``scripts/stress_cases.py --quick``.
 
 No expected number comes from a run: every check is an identity, a closed form or a
 property the method must have.
 """
 
-import importlib.util
 import json
-import math
 import os
-import shutil
+import re
 import subprocess
 import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -39,6 +37,8 @@ from skin_fenicsx import analytic as A
 from skin_fenicsx import compat, stepping as stepping_mod
 from skin_fenicsx.checkpoint import StateKeys, load_checkpoint, save_checkpoint
 from skin_fenicsx.config import ConfigError, TimeSpec, config_from_dict, load_config
+from skin_fenicsx.evidence import stability as ST
+from skin_fenicsx.evidence.stability_report import render
 from skin_fenicsx.scene import SceneFailed, build_problem, run_scene
 from skin_fenicsx.observers import StepRecorder
 from skin_fenicsx.solver import NewtonResult, NewtonSolver
@@ -47,16 +47,19 @@ from skin_fenicsx.verification import deformed_heated_state, taylor_test
 from skin_fenicsx.weakform import vertex_measure
 
 COMM = MPI.COMM_WORLD
-_spec = importlib.util.spec_from_file_location("stress_cases", ROOT / "scripts" / "stress_cases.py")
-SC = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(SC)
 
 
 def small_scene(**sections) -> dict:
-    """The demo scene on a coarse mesh (350 hexahedra), as a dict, with changes."""
+    """The demo scene on a coarse mesh (350 hexahedra), as a dict, with changes; a
+    shorter ``time.t_end`` drops the snapshots after it (t_end is one)."""
     data = yaml.safe_load((CONFIGS / "demo.yaml").read_text())
     data["mesh"]["outer_cells"] = 3
-    return SC._set(data, **sections)
+    data = ST.with_sections(data, **sections)
+    t_end = data["time"]["t_end"]
+    if "fields_at" not in sections.get("output", {}):
+        data["output"]["fields_at"] = [t for t in data["output"]["fields_at"] if t < t_end] \
+            + [t_end]
+    return data
 
 
 # ======================================================== the time stepper (fakes)
@@ -223,14 +226,13 @@ def test_nan_residual_is_a_cutback_not_a_crash():
 
 
 def _xdmf_times(path):
-    import re
-
     return sorted({float(v) for v in re.findall(r'Time Value="([^"]+)"', path.read_text())})
 
 
 def test_failed_run_stops_clearly_and_keeps_results(shared_tmp):
-    """An absurd scene (12 mm into a 6 mm block) must stop; what was good stays on disk."""
-    data = small_scene(indenter={"depth": 12.0, "t_press": 4.0, "t_release": 8.0},
+    """An absurd scene (5.9 mm into a 6 mm block in 4 s) must stop; what was good stays
+    on disk."""
+    data = small_scene(indenter={"depth": 5.9, "t_press": 4.0, "t_release": 8.0},
                        time={"t_end": 8.0, "dt_max": 0.5, "max_cutbacks": 2},
                        output={"fields_at": [8.0], "xdmf_every": 1, "checkpoint_every": 3})
     cfg = config_from_dict(data)
@@ -399,7 +401,7 @@ def _dof_points(problem):
 
 
 def test_fbar_removes_volumetric_locking():
-    """Punch test (stress_cases.punch_scene), hexahedra, levels k = 1, 2.
+    """Punch test (:func:`skin_fenicsx.evidence.stability.punch_scene`), hexahedra, k = 1, 2.
 
     Locking-free means the mesh error does not blow up as ν -> 1/2: from k = 1 to
     k = 2 the F-bar force changes at ν = 0.4999 by no more than twice its change at
@@ -407,23 +409,26 @@ def test_fbar_removes_volumetric_locking():
     makes the response at most mildly stiffer).  The standard formulation locks: its
     force at ν = 0.4999 is more than 5 times the F-bar one and halves with refinement.
     """
-    F = {(nu, vol, k): SC.punch_force(SC.punch_scene(nu, vol, k), COMM)["force"]
+    F = {(nu, vol, k): ST.punch_force(ST.punch_scene(nu, vol, k), COMM)["force"]
          for nu in (0.3, 0.49, 0.4999) for vol in ("standard", "fbar") for k in (1, 2)}
-    change = {nu: abs(F[nu, "fbar", 1] / F[nu, "fbar", 2] - 1) for nu in (0.3, 0.4999)}
+    change = {nu: abs(ST.punch_force_error(F[nu, "fbar", 1], F[nu, "fbar", 2]))
+              for nu in (0.3, 0.4999)}
     assert change[0.4999] <= 2 * change[0.3], (change, F)
     assert F[0.4999, "fbar", 2] < 2 * F[0.49, "fbar", 2]
     assert F[0.4999, "standard", 2] > 5 * F[0.4999, "fbar", 2]
     assert F[0.4999, "standard", 1] > 2 * F[0.4999, "standard", 2]
     # at ν = 0.3 both formulations approximate the same force
-    assert abs(F[0.3, "standard", 2] / F[0.3, "fbar", 2] - 1) < change[0.3] + 0.05
+    assert abs(ST.punch_force_error(F[0.3, "standard", 2], F[0.3, "fbar", 2])) < \
+        change[0.3] + 0.05
 
 
 @pytest.mark.slow
 def test_fbar_tetrahedra_remove_locking():
     """As above on tetrahedra (nodal-average J̄), levels 2 and 3."""
-    F = {(nu, vol, k): SC.punch_force(SC.punch_scene(nu, vol, k, "tetrahedron"), COMM)["force"]
+    F = {(nu, vol, k): ST.punch_force(ST.punch_scene(nu, vol, k, "tetrahedron"), COMM)["force"]
          for nu in (0.3, 0.4999) for vol in ("standard", "fbar") for k in (2, 3)}
-    change = {nu: abs(F[nu, "fbar", 2] / F[nu, "fbar", 3] - 1) for nu in (0.3, 0.4999)}
+    change = {nu: abs(ST.punch_force_error(F[nu, "fbar", 2], F[nu, "fbar", 3]))
+              for nu in (0.3, 0.4999)}
     assert change[0.4999] <= 2 * change[0.3], (change, F)
     assert F[0.4999, "standard", 3] > 5 * F[0.4999, "fbar", 3]
 
@@ -467,7 +472,7 @@ def _shock_1d(lumped, cell="hexahedron"):
                        boundary={"top": "whole"}, mesh={"cell_type": cell},
                        time={"t_end": 0.2, "dt_max": 0.05, "dt_initial": 0.05},
                        output={"fields_at": [0.2]})
-    return SC.run_case(data, COMM)
+    return ST.run_case(data, COMM)
 
 
 def test_lumped_capacity_keeps_the_maximum_principle_of_a_1d_shock():
@@ -483,27 +488,113 @@ def test_lumped_capacity_keeps_the_maximum_principle_of_a_1d_shock():
 
 
 # ===================================================== the hard-case suite (fast)
-@pytest.mark.parametrize("key", [k for k, _, _, fast in SC.CASES if fast])
+@pytest.mark.parametrize("key", [c.key for c in ST.CASES if c.fast])
 def test_fast_stress_case(key):
-    """The fast cases of scripts/stress_cases.py on the coarse mesh: they must reach
-    t_end through cutbacks if need be, land on both stage ends, keep J > 0 and give
-    finite temperatures.  (Their maximum-principle numbers are reported, not asserted:
-    the consistent capacity matrix is allowed to undershoot.)"""
-    data = SC.case_scene(key, quick=True)
-    r = SC.run_case(data, COMM)
+    """The fast hard cases on the coarse mesh: they must reach t_end through cutbacks if
+    need be, land on both stage ends, keep J > 0 and give finite temperatures.  (Their
+    maximum-principle numbers are reported, not asserted: the consistent capacity matrix
+    is allowed to undershoot.)"""
+    data = ST.case_scene(key, coarse=True)
+    r = ST.run_case(data, COMM)
     assert r["status"] == "converged", r["message"]
     times = [row[0] for row in r["rows"]]
-    assert any(abs(t - 25.0) < 1e-9 for t in times) and times[-1] == pytest.approx(50.0)
+    assert any(abs(t - data["indenter"]["t_press"]) < 1e-9 for t in times)
+    assert times[-1] == pytest.approx(data["time"]["t_end"])
     assert r["min_J"] > 0
     assert np.all(np.isfinite(np.array(r["rows"])))
+    # the reported violation is the shared criterion applied to the monitor's rows
+    rows = np.array(r["rows"])
+    assert (r["violation_cold_K"], r["violation_hot_K"]) == ST.violation(
+        rows[:, 2], rows[:, 3], r["cold_K"], r["hot_K"], rows[:, 4], rows[:, 5])
 
 
 def test_temperature_bounds_follow_the_data():
     cfg = config_from_dict(small_scene())
-    cold, hot = SC.temperature_bounds(cfg)
+    cold, hot = ST.temperature_bounds(cfg)
     assert cold == pytest.approx(25.0 + 273.15) and hot == pytest.approx(90.0 + 273.15)
     cfg = config_from_dict(small_scene(surface={"T_ext": 37.0}))
-    assert SC.temperature_bounds(cfg)[0] == pytest.approx(37.0 + 273.15)
+    assert ST.temperature_bounds(cfg)[0] == pytest.approx(37.0 + 273.15)
+
+
+def _rows(tmin, tmax, allow_cold, allow_hot, probes=()):
+    """Monitor rows (t = 0, 1, ...; dt = 1) from columns."""
+    n = len(tmin)
+    return np.column_stack([np.arange(n, dtype=float), np.ones(n), tmin, tmax, allow_cold,
+                            allow_hot, *probes])
+
+
+def test_violation_is_the_excess_beyond_the_widened_data():
+    """Bounds [300, 360] K; the allowance widens them step by step."""
+    rows = _rows([300.0, 298.0, 297.0], [360.0, 361.0, 365.0], [0.0, 1.0, 4.0],
+                 [0.0, 2.0, 3.0])
+    cold, hot = ST.violation(rows[:, 2], rows[:, 3], 300.0, 360.0, rows[:, 4], rows[:, 5])
+    assert cold == pytest.approx(1.0)  # 298 < 300 - 1 at t = 1; 297 > 300 - 4 at t = 2
+    assert hot == pytest.approx(2.0)  # 365 > 360 + 3 at t = 2
+    s = ST.temperature_summary(rows, 300.0, 360.0, t_press=0.5)
+    assert s["below_data_K"] == pytest.approx(3.0) and s["above_data_K"] == pytest.approx(5.0)
+    assert (s["violation_cold_K"], s["violation_hot_K"]) == (cold, hot)
+    assert s["allow_cold_K"] == 4.0 and s["t_T_min"] == 2.0
+    assert s["T_min_II_C"] == pytest.approx(297.0 - 273.15) and s["t_T_min_II"] == 2.0
+    assert ST.violation([300.0], [360.0], 300.0, 360.0, [0.0], [0.0]) == (0.0, 0.0)
+
+
+def test_probe_distance_interpolates_the_reference():
+    """A case sampled at t = 0, 1, 2 against a reference at t = 0, 0.5, ..., 2 whose
+    curve is linear: the distance is the case's own deviation, found where it is."""
+    case = dict(rows=_rows([0] * 3, [0] * 3, [0] * 3, [0] * 3, probes=([0.0, 1.5, 2.0],))
+                .tolist(), probe_labels=["p"])
+    t = np.linspace(0.0, 2.0, 5)
+    ref = dict(rows=np.column_stack([t, np.zeros((5, 5)), t]).tolist())
+    d = ST.probe_distance(case, ref)
+    assert d["max_K"] == pytest.approx(0.5) and d["probe"] == "p" and d["at_t"] == 1.0
+    assert d["ref_peak_K"] == 2.0 and d["t_compared"] == 2.0
+    assert ST.probe_distance(dict(rows=[[0.0, 0.0]]), ref) is None
+    assert ST.punch_force_error(1.5, 1.0) == pytest.approx(0.5)
+
+
+def test_the_report_renders_every_row_of_its_results():
+    """docs/stability.json through the renderer: one table row per case, locking
+    (cell, ν, formulation), shock run and M-matrix check."""
+    results = json.loads((ROOT / "docs" / "stability.json").read_text())
+    page = render(results)
+    for r in results["cases"].values():
+        assert f"| {r['title']} | " in page
+    rows = [ln for ln in page.splitlines() if ln.startswith("| ")]
+    lock = {(r["cell"], r["nu"], r["volumetric"]) for r in results["locking"]["rows"]}
+    shock = results["shock"]
+    n_stage2 = sum(1 for r in results["cases"].values() if r.get("T_min_II_C") is not None)
+    want = len(results["cases"]) + n_stage2 + len(lock) + len(shock["rows"]) + \
+        len(shock["mmatrix"]) + 5  # and 5 header rows
+    assert len(rows) == want
+    assert not re.search(r"\bnan\b", page)
+
+
+@pytest.mark.serial
+def test_quick_cli_writes_the_report(tmp_path):
+    """``scripts/stress_cases.py --quick`` (the plumbing of every section) exits 0 and
+    writes both files next to ``--output``, with the tables of every section."""
+    doc = tmp_path / "stability.md"
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "stress_cases.py"), "--quick",
+                           "--quiet", "--output", str(doc)], capture_output=True, text=True,
+                          cwd=tmp_path, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    results = json.loads(doc.with_suffix(".json").read_text())
+    assert set(results["cases"]) == set(ST.QUICK.cases)
+    assert results["runs"][-1]["command"].endswith(f"--quick --output {doc}")
+    page = doc.read_text()
+    for heading in ("## Findings", "## Hard cases", "## Volumetric locking",
+                    "## Thermal shock", "| case | result | steps |", "| cell | ν | reference F |",
+                    "| model | cell | Δt s |", "| cell | capacity | rows with"):
+        assert heading in page
+    n_lock = sum(len(ks) for ks in ST.QUICK.lock_levels.values())
+    assert len(results["locking"]["rows"]) == n_lock * len(ST.LOCK_NU) * 2
+    assert len(results["shock"]["rows"]) == 2 * 2 * len(ST.QUICK.shock_dt) + 4
+    assert not re.search(r"\bnan\b", page)
+    bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "stress_cases.py"),
+                          "--sections", "nonsense", "--output", str(tmp_path / "x.md")],
+                         capture_output=True, text=True, env=env, timeout=300)
+    assert bad.returncode == 2 and "unknown section(s) nonsense" in bad.stderr
 
 
 # ================================================================ config keys

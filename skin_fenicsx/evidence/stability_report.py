@@ -1,0 +1,369 @@
+"""``docs/stability.md`` from the results of :mod:`skin_fenicsx.evidence.stability`.
+
+:func:`render` turns the content of ``stability.json`` into the Markdown page: the runs
+that made it, the findings (sentences generated from the numbers), the stepper's
+behaviour, and the tables of the hard cases, the locking study and the shock study.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from ..config import KELVIN, PAPER_LAYERS
+from ..output import atomic_write_text
+from .report import table
+from .stability import CASES, LOCK_NU, coupling_number
+
+__all__ = ["render", "findings", "write_report"]
+
+_MODULE = "`skin_fenicsx/evidence/stability.py`"
+
+
+def _xyz(p) -> str:
+    return "({:.2f}, {:.2f}, {:.2f})".format(*(round(v, 6) + 0.0 for v in p))
+
+
+def _f(x, fmt="{:.3g}", none="—") -> str:
+    return none if x is None else fmt.format(x)
+
+
+# ------------------------------------------------------------------ header
+def _run_line(run: dict) -> str:
+    """One run: its command, then revision, date, ranks and load where recorded."""
+    if "revision" not in run:
+        return run["command"]
+    load = run["load"]
+    return (f"{run['command']}\n    # revision {run['revision']}; {run['date']}; "
+            f"{run['ranks']} rank(s); 1-min load average {load['min']:.2f} to "
+            f"{load['max']:.2f} (mean {load['mean']:.2f}) on {load['cores']} cores")
+
+
+def _header(results: dict) -> list[str]:
+    versions = results.get("meta", {}).get("versions", {})
+    runs = results.get("runs") or [dict(command=c) for c in results.get("commands", [])]
+    return ["# Stability of the solver in hard cases", "",
+            "Made by `scripts/stress_cases.py` (the numbers below are its output in "
+            "`docs/stability.json`; each command re-renders the whole page, and a later "
+            "command replaces the rows of the sections and cases it names; the cases, "
+            f"runners and criteria are in {_MODULE}). Commands, with the code revision, "
+            "the number of MPI ranks and the machine's load average sampled between the "
+            "runs:", "", "```", *[_run_line(r) for r in runs], "```", "",
+            "Stack: " + ", ".join(f"{k} {v}" for k, v in versions.items()) + ". Other "
+            "jobs shared the machine's cores during the runs (the load above counts them): "
+            "wall times are indicative only.", ""]
+
+
+# ---------------------------------------------------------------- findings
+def _case_findings(cases: dict) -> list[str]:
+    conv = [r for r in cases.values() if r["status"] == "converged"]
+    stop = [r for r in cases.values() if r["status"] != "converged"]
+    cut = sum(r["cutbacks"] for r in cases.values())
+    t_end = max(r.get("t_end", r["t_final"]) for r in cases.values())
+    return [f"- Hard cases: {len(conv)} of {len(cases)} runs reach t = {t_end:g} s "
+            f"({cut} cutbacks over all runs); " +
+            ("none stopped." if not stop else
+             "stopped cleanly, with the message of the solver: " +
+             "; ".join(f"{r['title']} at t = {r['t_final']:.4g} s" for r in stop) + ".")]
+
+
+def _fbar_findings(cases: dict) -> list[str]:
+    fb = [(k, r) for k, r in cases.items() if k.endswith("-fbar") and
+          r["status"] != "converged" and cases.get(k[:-5], {}).get("status") == "converged"]
+    if not fb:
+        return []
+    return ["- F-bar is less robust than the standard formulation in the most extreme "
+            "scenes: " + "; ".join(
+                f"{r['title']} stopped at t = {r['t_final']:.4g} s after min J fell to "
+                f"{r['min_J']:.2g}, where the standard run reached "
+                f"{cases[k[:-5]]['t_final']:g} s with min J {cases[k[:-5]]['min_J']:.2g}"
+                for k, r in fb) +
+            ". Its volume constraint acts on the average of J over a cell, so J may "
+            "vary inside a cell at the cost of shear energy only (the locked standard "
+            "formulation forbids that, which keeps it stiff, robust and wrong)."]
+
+
+def _coupling_finding() -> list[str]:
+    sc = PAPER_LAYERS["stratum_corneum"]
+    return ["- Thermoelastic coupling ϑ(3ακ)²/(c_F κ) of the stratum corneum at 90 °C: "
+            + ", ".join(f"{coupling_number(sc, nu):.2g} at ν = {nu}"
+                        for nu in (0.48, 0.49, 0.499, 0.4999))
+            + ". Near ν = 1/2 the heating terms, not conduction, set ϑ where the tissue "
+            "changes volume: the allowance columns grow accordingly."]
+
+
+def _finding_level(lock: dict, cell: str) -> int:
+    """Level 2 if the study has it for ``cell``, else its finest level there."""
+    ks = {r["k"] for r in lock["rows"] if r["cell"] == cell}
+    return 2 if 2 in ks or not ks else max(ks)
+
+
+def _locking_findings(lock: dict) -> list[str]:
+    def err(cell, nu, vol, k):
+        for r in lock["rows"]:
+            if (r["cell"], r["nu"], r["volumetric"], r["k"]) == (cell, nu, vol, k):
+                return 100 * r["rel_error"]
+        return float("nan")
+
+    return [f"- Locking ({cell}, level k = {k}): punch-force error at ν = 0.4999 "
+            f"{err(cell, 0.4999, 'standard', k):+.0f} % standard, "
+            f"{err(cell, 0.4999, 'fbar', k):+.0f} % F-bar (at ν = 0.3: "
+            f"{err(cell, 0.3, 'standard', k):+.0f} % and {err(cell, 0.3, 'fbar', k):+.0f} %)."
+            for cell, k in ((c, _finding_level(lock, c)) for c in ("hexahedron", "tetrahedron"))]
+
+
+def _shock_findings(shock: dict) -> list[str]:
+    def viol(cell, dt, lumped):
+        for r in shock["rows"]:
+            if (r["cell"], r["dt"], r["lumped"], r.get("mechanics", False)) == \
+                    (cell, dt, lumped, False):
+                return r["violation_cold_K"]
+        return float("nan")
+
+    dts = sorted({r["dt"] for r in shock["rows"] if not r.get("mechanics", False)})
+    return [f"- Maximum principle, 90 °C shock, heat only, {cell}: undershoot below 37 °C " +
+            ", ".join(f"{viol(cell, dt, False):.3g} K consistent / "
+                      f"{viol(cell, dt, True):.3g} K lumped at Δt = {dt:g} s" for dt in dts) + "."
+            for cell in ("hexahedron", "tetrahedron")]
+
+
+def findings(results: dict) -> list[str]:
+    """The main numbers in sentences (generated from the results, not typed).
+
+    Parameters
+    ----------
+    results
+        The content of ``stability.json``.
+
+    Returns
+    -------
+    list of str
+        Markdown lines of the Findings section.
+    """
+    L = ["## Findings", ""]
+    cases = results.get("cases")
+    if cases:
+        L += _case_findings(cases) + _fbar_findings(cases) + _coupling_finding()
+    if results.get("locking"):
+        L += _locking_findings(results["locking"])
+    if results.get("shock"):
+        L += _shock_findings(results["shock"])
+    return L + [""]
+
+
+# ----------------------------------------------------------------- stepper
+_STEPPER = (
+    "`skin_fenicsx.stepping.TimeStepper` runs backward Euler with steps of at most "
+    "`time.dt_max` that land on the stage breakpoints. A step is rejected, the state "
+    "restored to the last accepted one and Δt halved when Newton fails (any negative SNES "
+    "reason: maximum iterations, line-search failure, a NaN or Inf residual — e.g. ln J of "
+    "an inverted quadrature point gives `DIVERGED_FNORM_NAN` — or a PETSc error inside the "
+    "solve, which `NewtonSolver` turns into `DIVERGED_FUNCTION_DOMAIN`), or when the "
+    "converged state has J ≤ 0 at a quadrature point. After an easy step (at most "
+    "`time.easy_newton` Newton iterations, no cutback) Δt grows by `time.growth`, up to "
+    "`dt_max`. A step may be cut back `time.max_cutbacks` times and Δt may not fall below "
+    "`time.dt_min`; then the run stops with `ConvergenceFailure`, whose message names the "
+    "step, the time it started from, Δt, the number of cutbacks, which limit was reached "
+    "and the last reason. `skin-fenicsx run` writes `summary.json` with status `failed` and "
+    "that message, keeps `probes.csv`, the XDMF fields and a checkpoint of the last "
+    "accepted step, and exits with status 3. `tests/test_stability.py` checks each of "
+    "these.")
+
+
+# --------------------------------------------------------------- hard cases
+def _cases_intro(m: dict) -> str:
+    t_press, t_end = m.get("t_press", 25.0), m.get("t_end", 50.0)
+    return (f"Scene: `configs/demo.yaml` (the paper's indenter scene: stage I presses 3 mm "
+            f"in {t_press:g} s with the patch at 90 °C, stage II releases it with the patch "
+            f"at 37 °C until {t_end:g} s; {m['cells']} Q1 hexahedra; Δt ≤ 0.5 s unless "
+            "stated), changed as the first column says. *Cutbacks*: rejected attempts over "
+            "the run. *min J*: over the quadrature points of all accepted steps. "
+            "*ϑ min / max*: over all nodes and accepted steps. *Data*: the coldest and "
+            "hottest temperature datum (initial value, patch, bottom, arterial, ambient). "
+            "*Beyond data*: how far ϑ went below the coldest / above the hottest datum. "
+            "*Allowance*: how far the heating terms could carry it beyond, "
+            "∫ max_x(s⁻/c_F) dt and ∫ max_x(s⁺/c_F) dt with s = J q_met − H_e, the only "
+            "source that conduction, perfusion and cooling cannot produce (a rigorous but "
+            "loose bound: the maximum is over the whole mesh; see `Monitor` in "
+            f"{_MODULE}). *Violation*: the largest excess, over the steps, beyond the data "
+            "widened by the allowance accumulated up to that step, i.e. what no term of "
+            "the model explains. *Probe error*: the largest difference of the four probe "
+            "curves ϑ − ϑ_core (layer centres on the line A–B) from the same case run with "
+            "Δt/4 (≤ 0.125 s), over the time both runs reached. The Newton solver rebuilds "
+            "its kept preconditioner when a linear solve takes longer than the mean "
+            "(`solver.refresh: cost`, measured wall time), so the iteration counts, and in "
+            "the runs at the edge of convergence (min J → 0, e.g. ν = 0.4999 with F-bar) the "
+            "cutbacks and whether and where the run stops, vary from run to run with the "
+            "machine's load.")
+
+
+def _case_row(r: dict) -> list[str]:
+    res = "converged" if r["status"] == "converged" else \
+        f"**stopped at t = {r['t_final']:.4g} s**"
+    bounds = beyond = allow = "—"
+    if r.get("T_min_C") is not None:
+        bounds = f"[{r['cold_K'] - KELVIN:.0f}, {r['hot_K'] - KELVIN:.0f}]"
+        beyond = f"{r['below_data_K']:.3g} / {r['above_data_K']:.3g}"
+        allow = f"{r['allow_cold_K']:.2g} / {r['allow_hot_K']:.2g}"
+    viol = "—" if r.get("violation_cold_K") is None else \
+        f"{max(r['violation_cold_K'], r['violation_hot_K']):.3g}"
+    pe = r.get("probe_error")
+    pes = "—" if pe is None or pe["probe"] is None else \
+        f"{pe['max_K']:.3g} ({pe['probe']}, {pe['at_t']:.3g})"
+    if r["reference"]["status"] != "converged":
+        pes += f"; reference stopped at {r['reference']['t_final']:.4g} s"
+    return [r["title"], res, str(r["steps"]), str(r["cutbacks"]), _f(r["min_J"], "{:.4g}"),
+            f"{_f(r.get('T_min_C'), '{:.2f}')} ({_f(r.get('t_T_min'), '{:.3g}')})",
+            _f(r.get("T_max_C"), "{:.2f}"), bounds, beyond, allow, viol, pes,
+            f"{r['wall']:.0f}"]
+
+
+_CASE_HEADER = ["case", "result", "steps", "cutbacks", "min J", "ϑ min °C (t s)", "ϑ max °C",
+                "data °C", "beyond data K (below / above)", "allowance K (cold / hot)",
+                "violation K", "probe error K (probe, t s)", "wall s"]
+
+
+def _stage_two(cases: dict, order: list[str]) -> list[str]:
+    late = [cases[k] for k in order if cases[k].get("T_min_II_C") is not None]
+    if not late:
+        return []
+    t_press = late[0].get("t_press", 25.0)
+    rows = [[r["title"], f"{r['T_min_II_C']:.3f} ({r['t_T_min_II']:.3g})",
+             f"{r['T_max_II_C']:.2f}",
+             f"[{r['cold_K'] - KELVIN:.0f}, {r['hot_K'] - KELVIN:.0f}]"] for r in late]
+    return ["", f"Stage II alone (t > {t_press:g} s, after the patch temperature drops to "
+            "37 °C):", "", table(["case", "ϑ min °C (t s)", "ϑ max °C", "data °C"], rows)]
+
+
+def _cases_section(cases: dict) -> list[str]:
+    known = [c.key for c in CASES]
+    order = [k for k in known if k in cases] + [k for k in cases if k not in known]
+    L = ["## Hard cases", "", _cases_intro(next(iter(cases.values()))), "",
+         table(_CASE_HEADER, [_case_row(cases[k]) for k in order])]
+    stopped = [cases[k] for k in order if cases[k]["status"] != "converged"]
+    if stopped:
+        L += ["", "Runs that stopped, with the solver's message:", ""]
+        L += [f"- {r['title']}: `{r['message']}`" for r in stopped]
+    return L + _stage_two(cases, order) + [""]
+
+
+# ------------------------------------------------------------------ locking
+def _locking_section(lock: dict) -> list[str]:
+    ref = lock["reference"]
+    levels = sorted({r["k"] for r in lock["rows"]})
+    rows = []
+    for cell in ("hexahedron", "tetrahedron"):
+        for nu in LOCK_NU:
+            for vol in ("standard", "fbar"):
+                got = {r["k"]: r for r in lock["rows"] if (r["cell"], r["nu"],
+                                                           r["volumetric"]) == (cell, nu, vol)}
+                if got:
+                    rows.append([cell, str(nu), f"{ref['force'][str(nu)]:.4g}", vol] + [
+                        f"{got[k]['force']:.4g} ({100 * got[k]['rel_error']:+.0f} %)"
+                        if k in got else "" for k in levels])
+    return ["## Volumetric locking: standard against F-bar", "",
+            "One layer (E = 1 N/mm²) of 1 mm, a 2 × 2 mm quarter block, a rigid "
+            "1 × 1 mm punch (quarter) pressed 0.15 mm, sides confined, bottom fixed, "
+            f"mechanics only (`punch_scene` in {_MODULE}). Mesh level k: 2k cells "
+            "through the layer and across the punch, 3k beside it. Reference: "
+            f"`volumetric: fbar` on {ref['cell']} level k = {ref['k']} "
+            f"({ref['dofs']} dofs); punch force F in N, error relative to the reference.", "",
+            table(["cell", "ν", "reference F", "formulation"] + [f"k = {k}" for k in levels],
+                  rows), ""]
+
+
+# -------------------------------------------------------------------- shock
+def _shock_row(r: dict) -> list[str]:
+    at = r.get("T_min_at")
+    return ["coupled" if r.get("mechanics") else "heat only", r["cell"], f"{r['dt']:g}",
+            "lumped" if r["lumped"] else "consistent",
+            f"{_f(r['T_min_C'], '{:.3f}')} ({_f(r['t_T_min'], '{:.3g}')})",
+            "—" if at is None else _xyz(at), _f(r["T_max_C"], "{:.3f}"),
+            _f(r["allow_cold_K"], "{:.2g}"), _f(r["violation_cold_K"], "{:.3g}"),
+            _f(r["violation_hot_K"], "{:.3g}")]
+
+
+_MMATRIX = (
+    "Why: the Newton matrix of the heat-only scene at Δt = 0.5 s (capacity/Δt + conduction "
+    f"+ perfusion, `mmatrix_check` in {_MODULE}). Backward Euler keeps the discrete maximum "
+    "principle when it is an M-matrix, i.e. has no positive off-diagonal entry. The "
+    "consistent capacity matrix has positive off-diagonal entries everywhere; lumping "
+    "removes its share, but the conduction matrix of flat Q1 cells (0.02 mm × 0.5 mm and "
+    "flatter) couples in-plane neighbours with positive entries, and so do obtuse "
+    "tetrahedra, mildly. The coldest hexahedral node is the first top node beside the "
+    "patch edge, in the 0.02 mm stratum corneum, whose cells are 25 times wider than "
+    "thick: the hot patch node pulls it down through such an entry. Removing that would "
+    "need conduction matrices without positive couplings (less flat cells, or a vertex "
+    "rule for the conduction term too); neither is offered here.")
+
+
+def _mmatrix_table(mm: list[dict]) -> list[str]:
+    rows = [[r["cell"], "lumped" if r["lumped"] else "consistent", str(r["rows"]), str(r["n"]),
+             f"{r['max_ratio']:.3g}", "—" if r["at"] is None else _xyz(r["at"])] for r in mm]
+    return [_MMATRIX, "", table(["cell", "capacity", "rows with a positive off-diagonal",
+                                 "of dofs", "largest positive off-diagonal / diagonal",
+                                 "at (x, y, depth) mm"], rows), ""]
+
+
+def _shock_section(shock: dict) -> list[str]:
+    L = ["## Thermal shock: consistent against lumped capacity", "",
+         "The 90 °C patch on the unindented demo block, heat conduction only (rigid "
+         "conductor, `physics.mechanics: false`) or the full coupled model, "
+         f"0 ≤ t ≤ {shock['t_end']:g} s with constant Δt, Newton cooling towards "
+         "ϑ_ext = 37 °C instead of 25 °C so that every temperature datum is 37 or 90 °C: "
+         "any ϑ below 37 °C minus the heating allowance is a violation of the maximum "
+         "principle (heat only: the allowance is zero but for q_met, 1e-4 K/s). "
+         "Hexahedra: the demo mesh; tetrahedra: the same block and layers (gmsh, "
+         "prisms split into tetrahedra).", "",
+         table(["model", "cell", "Δt s", "capacity", "ϑ min °C (t s)",
+                "where (x, y, depth) mm", "ϑ max °C", "cold allowance K",
+                "violation below K", "violation above K"],
+               [_shock_row(r) for r in shock["rows"]]), ""]
+    if shock.get("mmatrix"):
+        L += _mmatrix_table(shock["mmatrix"])
+    return L
+
+
+# ------------------------------------------------------------------- page
+def render(results: dict) -> str:
+    """The Markdown page of ``results``.
+
+    Parameters
+    ----------
+    results
+        The content of ``stability.json`` (:func:`skin_fenicsx.evidence.stability.
+        run_sections`).
+
+    Returns
+    -------
+    str
+        ``docs/stability.md``.
+    """
+    L = _header(results) + findings(results)
+    L += ["## What the solver does when a step is hard", "", _STEPPER, ""]
+    if results.get("cases"):
+        L += _cases_section(results["cases"])
+    if results.get("locking"):
+        L += _locking_section(results["locking"])
+    if results.get("shock"):
+        L += _shock_section(results["shock"])
+    return "\n".join(L)
+
+
+def write_report(results: dict, doc: Path, data: Path) -> None:
+    """Write ``results`` as JSON to ``data`` and the rendered page to ``doc``.
+
+    Parameters
+    ----------
+    results
+        The content of ``stability.json``.
+    doc
+        The Markdown file (None: the JSON only).
+    data
+        The JSON file.
+    """
+    data.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(data, json.dumps(results, indent=1, default=float) + "\n")
+    if doc is not None:
+        doc.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(doc, render(results) + "\n")
