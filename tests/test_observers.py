@@ -12,7 +12,7 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from conftest import coarse, shortened
-from skin_fenicsx import logs
+from skin_fenicsx import compat, logs
 from skin_fenicsx.checkpoint import Checkpointer
 from skin_fenicsx.config import TimeSpec, load_config
 from skin_fenicsx.observers import Observer, ProgressLine, StepRecorder
@@ -146,8 +146,7 @@ def test_probe_file_reader_finds_the_known_difference(tmp_path):
 def test_point_evaluator_is_exact_for_linear_fields_on_every_rank():
     cfg = coarse(load_config("configs/demo.yaml"))
     mesh = build_problem(cfg).mesh
-    V = fem.FunctionSpace(mesh, ("Lagrange", 1)) if hasattr(fem, "FunctionSpace") else \
-        fem.functionspace(mesh, ("Lagrange", 1))
+    V = compat.function_space(mesh, compat.lagrange_element(compat.cell_name(mesh), 1))
     f = fem.Function(V)
     f.interpolate(lambda x: 1.0 + 2.0 * x[0] - 0.5 * x[1] + 3.0 * x[2])
     f.x.scatter_forward()
