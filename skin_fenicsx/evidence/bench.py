@@ -37,6 +37,7 @@ from types import SimpleNamespace
 
 from .. import logs
 from ..rundir import ProbeCurves, RunDirectory
+from . import report
 from .report import ROOT, revision, stack_line, table
 
 __all__ = ["MESHES", "STACKS", "TUNED", "PLANS", "Case", "Plan", "case_tree", "worker",
@@ -786,28 +787,6 @@ REPRODUCE = """## Reproduce
     scripts/bench.py --stage report      # tables and plot from the stored runs"""
 
 
-def splice(doc: Path, block: str, title: str) -> None:
-    """Replace the generated block of ``doc`` (or write a new file around it).
-
-    Parameters
-    ----------
-    doc
-        The Markdown file.
-    block
-        The new block, markers included.
-    title
-        The heading of a new file.
-    """
-    doc.parent.mkdir(parents=True, exist_ok=True)
-    text = doc.read_text() if doc.is_file() else ""
-    if BEGIN in text:
-        pre, rest = text.split(BEGIN, 1)
-        post = rest.split(END, 1)[1] if END in rest else "\n"
-        doc.write_text(pre + block + post)
-    else:
-        doc.write_text(f"# {title}\n\n{block}\n")
-
-
 def render_report(base: Path, plans, ranks: int, window: float | None, doc: Path,
                   png: Path) -> Path:
     """The generated block of the performance report and its plot, from stored runs.
@@ -844,7 +823,8 @@ def render_report(base: Path, plans, ranks: int, window: float | None, doc: Path
     plot(points, png, ranks)
     lines = [*header_lines(base, results), *body, "", f"![work-precision]({png.name})", "",
              REPRODUCE]
-    splice(doc, "\n".join([BEGIN, *lines, END]), "Performance: speed against error")
+    block = "\n".join([BEGIN, *lines, END])
+    report.splice(doc, block, BEGIN, END, f"# Performance: speed against error\n\n{block}\n")
     log.info(f"[bench] wrote {doc} and {png}")
     return doc
 

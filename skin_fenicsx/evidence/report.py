@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["fmt", "table", "revision", "ROOT", "stack_line"]
+__all__ = ["fmt", "table", "revision", "ROOT", "stack_line", "splice"]
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -55,3 +55,28 @@ def stack_line() -> str:
     from .. import compat
 
     return ", ".join(f"{k} {v}" for k, v in compat.versions().items())
+
+
+def splice(doc: Path, block: str, begin: str, end: str, new_file: str) -> None:
+    """Replace the generated part of a Markdown file, from ``begin`` to ``end``.
+
+    Parameters
+    ----------
+    doc
+        The file; the hand-written text around the markers is kept.
+    block
+        The new generated part, markers included.
+    begin, end
+        The markers.
+    new_file
+        The whole text to write when ``doc`` has no ``begin`` marker (or does not exist).
+    """
+    doc = Path(doc)
+    doc.parent.mkdir(parents=True, exist_ok=True)
+    text = doc.read_text() if doc.is_file() else ""
+    if begin in text:
+        pre, rest = text.split(begin, 1)
+        post = rest.split(end, 1)[1] if end in rest else "\n"
+        doc.write_text(pre + block + post)
+    else:
+        doc.write_text(new_file)

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..logs import get_logger
 from ..rundir import RunDirectory
+from . import report
 from .report import ROOT, fmt, revision
 
 __all__ = ["Model", "MODELS", "SCENES", "scene_config", "snapshot_time", "run_models",
@@ -439,23 +440,9 @@ def report_block(models, results: dict, table: dict, out: Path, fig_dir: Path, t
 
 
 def splice(md: Path, block: str) -> None:
-    """Replace the generated block of ``md``, or write a new file around ``block``.
-
-    Parameters
-    ----------
-    md
-        The Markdown file.
-    block
-        The block, markers included.
-    """
-    text = md.read_text() if md.is_file() else ""
-    if BEGIN in text:
-        pre, rest = text.split(BEGIN, 1)
-        post = rest.split(END, 1)[1] if END in rest else ""
-        md.write_text(pre + block + post)
-    else:
-        md.write_text("# Scenes and reduced models\n\n" + block +
-                      "\n\n## Conclusions\n\n(to be written from the numbers above)\n")
+    """Replace the generated block of ``md``, or write a new file around ``block``."""
+    report.splice(md, block, BEGIN, END, "# Scenes and reduced models\n\n" + block +
+                  "\n\n## Conclusions\n\n(to be written from the numbers above)\n")
 
 
 def compare(mesh_from_path: Path, out: Path, docs: Path, t_end: float | None,
