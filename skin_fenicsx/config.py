@@ -191,6 +191,11 @@ class MeshSpec:
     outer_progression: float = param(1.0, check=Check(lambda v: 0.5 <= v <= 2.0,
                                                       "must lie in [0.5, 2]"),
                                      help="geometric growth of outer cells away from the patch")
+    patch_progression: float = param(1.0, check=Check(lambda v: 0.2 <= v <= 1.0,
+                                                      "must lie in [0.2, 1]"),
+                                     help="ratio of consecutive cells across the patch, from "
+                                          "its centre to its edge (below 1: cells shrink "
+                                          "towards the punch edge; hexahedra)")
     refine: int = param(0, check=Check(lambda v: 0 <= v <= 6, "must lie in 0..6"),
                         help="nested refinement level k: every cell count (in-plane and "
                              "through each layer) times 2^k, graded spacings subdivided "
@@ -256,8 +261,10 @@ class TimeSpec:
     dt_max: float = param(0.5, unit="s", check=POSITIVE, help="largest time step")
     dt_initial: float | None = param(None, unit="s", check=POSITIVE, resolves="`time.dt_max`",
                                      help="first time step")
-    dt_min: float = param(1e-4, unit="s", check=POSITIVE,
-                          help="smallest time step before the run stops")
+    dt_min: float | None = param(None, unit="s", check=POSITIVE,
+                                 resolves="1e-4 s; 1e-8 s with error control (the steps "
+                                          "after a jump of the boundary data are that short)",
+                                 help="smallest time step before the run stops")
     max_cutbacks: int = param(10, check=NON_NEGATIVE,
                               help="consecutive cutbacks before the run stops")
     growth: float = param(1.5, check=Check(lambda v: v >= 1.0, "must be >= 1"),
@@ -634,6 +641,14 @@ def _mesh_file(c: SimpleNamespace):
     c.mesh.file = str(path)
 
 
+def _mesh_grading(c: SimpleNamespace):
+    """`mesh.patch_progression` other than 1 needs hexahedra (the tetrahedral mesh is
+    sized by a distance field and has no graded lines)."""
+    if c.mesh.patch_progression != 1.0 and c.mesh.cell_type != "hexahedron":
+        _rule_fail(c, "mesh.patch_progression", c.mesh.patch_progression,
+                   "grading across the patch needs mesh.cell_type: hexahedron")
+
+
 def _indenter(c: SimpleNamespace):
     """`indenter.t_release` > `indenter.t_press`; the patch fits in the quarter block;
     with mechanics and a loaded top, `indenter.depth` < the block thickness (the sum
@@ -666,14 +681,16 @@ def _physics(c: SimpleNamespace):
 
 
 def _time(c: SimpleNamespace):
-    """`time.t_end` defaults to `indenter.t_release`, `time.dt_initial` to `time.dt_max`;
-    `time.dt_min` <= `time.dt_max`; BDF2 not with F-bar; `time.tol_rel` needs an absolute
-    tolerance."""
+    """`time.t_end` defaults to `indenter.t_release`, `time.dt_initial` to `time.dt_max`,
+    `time.dt_min` to 1e-4 s (1e-8 s with error control); `time.dt_min` <= `time.dt_max`;
+    BDF2 not with F-bar; `time.tol_rel` needs an absolute tolerance."""
     t = c.time
     if t.t_end is None:
         t.t_end = c.indenter.t_release
     if t.dt_initial is None:
         t.dt_initial = t.dt_max
+    if t.dt_min is None:
+        t.dt_min = 1e-8 if (t.tol_T is not None or t.tol_u is not None) else 1e-4
     if t.dt_min > t.dt_max:
         _rule_fail(c, "time.dt_min", t.dt_min, f"exceeds time.dt_max = {t.dt_max}")
     if t.scheme == "bdf2" and c.physics.volumetric == "fbar":
@@ -732,7 +749,7 @@ def _output(c: SimpleNamespace):
 #: The rules between keys, applied in this order after every key has been read: they
 #: resolve the sentinel defaults and check what no single key can.
 RULES: tuple[Callable[[SimpleNamespace], None], ...] = (
-    _top_defaults, _mesh_file, _indenter, _physics, _time, _solver_stack,
+    _top_defaults, _mesh_file, _mesh_grading, _indenter, _physics, _time, _solver_stack,
     _solver_compatible, _output)
 
 

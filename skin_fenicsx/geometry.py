@@ -47,6 +47,7 @@ class BlockSpec:
     patch_cells: int = 2
     outer_cells: int = 22
     outer_progression: float = 1.0
+    patch_progression: float = 1.0  # ratio of consecutive patch cells, centre to edge
     cell_type: str = "hexahedron"
     refine: int = 0  # nested level k: every cell count times 2^k
 
@@ -69,6 +70,12 @@ class BlockSpec:
         """
         return self.outer_progression ** (1.0 / self.factor)
 
+    @property
+    def patch_ratio(self) -> float:
+        """Ratio of consecutive patch cells, from the centre to the edge, at this level
+        (patch_progression^(1/2^k), nested as :attr:`progression`)."""
+        return self.patch_progression ** (1.0 / self.factor)
+
 
 def block_spec_from_config(cfg) -> BlockSpec:
     """The geometry part of a :class:`skin_fenicsx.config.Config`."""
@@ -76,7 +83,8 @@ def block_spec_from_config(cfg) -> BlockSpec:
     return BlockSpec(layers=tuple(LayerSpec(l.name, l.thickness, l.cells) for l in cfg.layers),
                      length=m.length, width=m.width, patch=cfg.indenter.half_width,
                      patch_cells=m.patch_cells, outer_cells=m.outer_cells,
-                     outer_progression=m.outer_progression, cell_type=m.cell_type,
+                     outer_progression=m.outer_progression,
+                     patch_progression=m.patch_progression, cell_type=m.cell_type,
                      refine=m.refine)
 
 
@@ -95,16 +103,14 @@ def _top_face(geo, spec: BlockSpec, hex_mesh: bool):
     k = spec.factor
     nx = (k * spec.patch_cells, k * _outer_cells(spec, L))
     ny = (k * spec.patch_cells, k * _outer_cells(spec, W))
-    r = spec.progression
+    ratio = (spec.patch_ratio, spec.progression)  # inside the patch, outside it
     lines = {}
-    for j in range(3):  # lines along x, oriented away from the patch
+    for j in range(3):  # lines along x, oriented away from the centre
         for i in range(2):
-            lines[("x", i, j)] = (geo.addLine(pts[(i, j)], pts[(i + 1, j)]), nx[i],
-                                  r if i == 1 else 1.0)
+            lines[("x", i, j)] = (geo.addLine(pts[(i, j)], pts[(i + 1, j)]), nx[i], ratio[i])
     for i in range(3):  # lines along y
         for j in range(2):
-            lines[("y", i, j)] = (geo.addLine(pts[(i, j)], pts[(i, j + 1)]), ny[j],
-                                  r if j == 1 else 1.0)
+            lines[("y", i, j)] = (geo.addLine(pts[(i, j)], pts[(i, j + 1)]), ny[j], ratio[j])
     surfaces = []
     for i in range(2):
         for j in range(2):

@@ -133,7 +133,13 @@ class RunStatistics(Observer):
 
 
 class ProbeOutput(Observer):
-    """``probes.csv``: ϑ − ϑ_core at the probes after every step (and at t = 0)."""
+    """``probes.csv``: ϑ − ϑ_core at the probes after every step (and at t = 0).
+
+    With time error control it also adds up, per probe, the magnitudes of the steps'
+    local error estimates of ϑ there (:attr:`time_error`, K): an estimate of the global time
+    error at the probes that ignores the damping of earlier errors by conduction, so it
+    bounds the error rather than tracking it.
+    """
 
     key = "probes"
 
@@ -144,6 +150,7 @@ class ProbeOutput(Observer):
         T = problem.temperature()
         self.evaluate = PointEvaluator(problem.mesh, probe_points(cfg), "probe points") \
             if T is not None else None
+        self.time_error: list[float] | None = None  # accumulated local estimates, K
 
     def sample(self, t: float) -> None:
         """Append the probe row of the current state at time ``t``."""
@@ -157,12 +164,22 @@ class ProbeOutput(Observer):
 
     def on_step(self, rec):
         self.sample(rec.t)
+        if rec.local_error is not None and self.evaluate is not None:
+            e = np.abs(self.evaluate(self.problem.temperature(rec.local_error))[:, 0])
+            self.time_error = list(e + (self.time_error or 0.0))
+
+    def time_error_summary(self) -> dict | None:
+        """{probe label: accumulated local time error estimate (K)}, or None."""
+        if self.time_error is None:
+            return None
+        return {k: float(v) for k, v in zip(self.labels, self.time_error)}
 
     def state(self):
-        return dict(rows=self.table.rows)
+        return dict(rows=self.table.rows, time_error=self.time_error)
 
     def load_state(self, state):
         self.table.rows = [list(r) for r in state.get("rows", [])]
+        self.time_error = state.get("time_error")
 
 
 class FieldOutput(Observer):

@@ -160,6 +160,29 @@ class FieldWriter:
             fn.x.scatter_forward()
         return {k: v[0] for k, v in self.cell_fields.items()}
 
+    def patch_means(self, sigma) -> dict:
+        """Mean ‖σ‖ over each layer's cells under the patch (centroid within the indenter's
+        half-width in x and y, reference configuration): ``mean_cauchy_stress_norm_under_patch_
+        <layer>``.  Unlike the peak cell value, which sits on the singular punch edge, these
+        integrals converge under mesh refinement."""
+        if getattr(self, "_patch_forms", None) is None:
+            geo, V0 = self.problem.geometry, sigma.function_space
+            hw = self.problem.cfg.indenter.half_width
+            xc = V0.tabulate_dof_coordinates()
+            chi = fem.Function(V0)
+            chi.x.array[:] = ((np.abs(xc[:, 0]) < hw) & (np.abs(xc[:, 1]) < hw)).astype(float)
+            dx = ufl.Measure("dx", domain=self.problem.mesh, subdomain_data=geo.cell_tags)
+            self._patch_forms = {
+                layer: (fem.form(chi * sigma * dx(i)), fem.form(chi * dx(i)))
+                for i, layer in enumerate(geo.layer_names, start=1)}
+        comm, out = self.problem.mesh.comm, {}
+        for layer, (num, den) in self._patch_forms.items():
+            vol = comm.allreduce(fem.assemble_scalar(den), op=MPI.SUM)
+            if vol > 0:
+                out[f"mean_cauchy_stress_norm_under_patch_{layer}"] = \
+                    comm.allreduce(fem.assemble_scalar(num), op=MPI.SUM) / vol
+        return out
+
     def peaks(self, cells: dict | None = None) -> dict:
         """Global extremes of the cell fields (overall, and of ‖σ‖ and ‖E‖ per layer:
         ``max_cauchy_stress_norm_<layer>``), and the extreme temperatures (°C).
@@ -180,6 +203,8 @@ class FieldWriter:
             for i, layer in enumerate(geo.layer_names, start=1):
                 sel = geo.cell_tags.find(i)
                 out[f"max_{name}_{layer}"] = _reduce(mesh.comm, arr[sel[sel < n]], MPI.MAX)
+        if "cauchy_stress_norm" in cells:
+            out.update(self.patch_means(cells["cauchy_stress_norm"]))
         T = self.problem.temperature()
         if T is not None:
             arr = T.x.array[:T.function_space.dofmap.index_map.size_local]

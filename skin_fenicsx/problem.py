@@ -330,17 +330,21 @@ class SkinProblem:
             self._out[name] = fem.Function(V, name={"u": "displacement", "T": "temperature_K",
                                                     "Jbar": "J_bar"}[name])
 
-    def _extract(self, name):
+    def _extract(self, name, values=None):
         if name not in self._out:
             return None
         f = self._out[name]
-        f.x.array[:] = self.w.x.array[self._maps[name]]
+        f.x.array[:] = (self.w.x.array if values is None else values)[self._maps[name]]
         f.x.scatter_forward()
         return f
 
-    def temperature(self):
-        """ϑ (K) of the current state on its own space (a persistent copy), or None."""
-        return self._extract("T")
+    def temperature(self, values=None):
+        """ϑ (K) of the current state on its own space (a persistent copy), or None.
+
+        ``values``: a local array of the state space to take ϑ from instead (for example a
+        local error estimate).
+        """
+        return self._extract("T", values)
 
     def displacement(self):
         """u (mm) of the current state on its own space (a persistent copy), or None."""

@@ -220,9 +220,19 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
         newton.destroy()
     summary.update(status=status, message=message, t_final=stats.t,
                    wall_time_s=_time.perf_counter() - wall0, steps=stats.stats,
-                   snapshots=obs[2].snapshots, T_core_C=cfg.T_core - KELVIN)
+                   snapshots=obs[2].snapshots, T_core_C=cfg.T_core - KELVIN,
+                   time_error_at_probes_K=obs[1].time_error_summary(),
+                   peak_rss_mb_per_rank=_peak_rss_mb(comm))
     write_json(outdir / "summary.json", summary, comm)
     return _conclude(summary, outdir, xdmf_name, comm)
+
+
+def _peak_rss_mb(comm) -> float:
+    """The largest resident set of any rank so far (MB; Linux reports ru_maxrss in kB)."""
+    import resource
+
+    return comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0,
+                          op=MPI.MAX)
 
 
 def _conclude(summary: dict, outdir: Path, xdmf_name: str, comm) -> dict:

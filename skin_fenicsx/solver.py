@@ -22,6 +22,7 @@ from . import compat, linsolve
 __all__ = ["NewtonResult", "NewtonSolver"]
 
 _counter = itertools.count()
+_EPS = float(np.finfo(float).eps)
 _REASONS = {v: k for k, v in vars(PETSc.SNES.ConvergedReason).items()
             if isinstance(v, int)}
 
@@ -44,6 +45,8 @@ class NewtonSolver:
 
     The test is per field: ‖R_f‖ <= max(atol_f, rtol ‖R_f⁰‖) for every field f, because
     the mechanical (N) and thermal (N mm/s) residuals differ by orders of magnitude.
+    A field also counts as converged when its Newton update is at round-off relative to
+    its state (:meth:`_stationary`): its residual then cannot fall any further.
 
     The linear stack comes from :mod:`skin_fenicsx.linsolve` (``settings.linear``).  With
     ``settings.reuse`` the preconditioner (LU factors or the AMG set-up) is kept across
@@ -56,6 +59,9 @@ class NewtonSolver:
     field's residual fell by less than the factor ``settings.lag_rate``.  The per-field
     test below decides convergence in every mode.
     """
+
+    #: A field whose Newton update is at most this many ε times its state is converged.
+    STATIONARY = 10.0
 
     def __init__(self, residual, jacobian, w, bcs, blocks: dict, settings, comm=None):
         self.w, self.bcs, self.settings = w, bcs, settings
@@ -196,13 +202,33 @@ class NewtonSolver:
         done = {k: r[k] <= max(self.atol[k], s.rtol * self._r0[k]) for k in r}
         if it > 0 and self.reuse:
             self._maybe_refresh(snes.getKSP(), r, done)
-        if all(done.values()):
+        stationary = [] if it == 0 or all(done.values()) else self._stationary(snes, done)
+        if all(done[k] or k in stationary for k in r):
             if it == 0:
                 return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_ABS
+            if stationary:
+                return PETSc.SNES.ConvergedReason.CONVERGED_SNORM_RELATIVE
             return PETSc.SNES.ConvergedReason.CONVERGED_FNORM_RELATIVE
         if it >= s.max_it:
             return PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT
         return PETSc.SNES.ConvergedReason.ITERATING
+
+    def _stationary(self, snes, done: dict) -> list:
+        """The fields not converged by their residual whose last Newton update is at
+        round-off relative to their state: ‖δw_f‖ <= ``STATIONARY`` ε ‖w_f‖.
+
+        Such a field cannot change any more in floating point, and its residual is at
+        the round-off level of its evaluation (‖R_f‖ ≲ ‖J‖ ‖δw‖ ≈ ‖J‖ ε ‖w_f‖).  That
+        level can exceed both ``atol_f`` and ``rtol ‖R_f⁰‖``: the capacity term
+        c_F (ϑ − ϑ_n)/Δt of the thermal residual is evaluated from temperatures of
+        ~310 K that carry an absolute round-off of ε ϑ, so its floor grows like 1/Δt
+        (~1.5e-16/Δt N mm/s on the erfc verification mesh, above atol_T = 1e-11 for
+        Δt below ~1e-5 s).  Without this test such steps end in DIVERGED_MAX_IT.
+        """
+        open_ = [k for k, ok in done.items() if not ok]
+        dw = self.block_norms(snes.getSolutionUpdate())
+        w = self.block_norms(snes.getSolution())
+        return [k for k in open_ if dw[k] <= self.STATIONARY * _EPS * w[k]]
 
     def _maybe_refresh(self, ksp, r: dict, done: dict) -> None:
         """Reuse mode: mark the kept preconditioner for a rebuild after a failed or costly

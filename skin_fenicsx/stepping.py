@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Callable, Sequence
 
 import numpy as np
@@ -69,6 +69,8 @@ class StepRecord:
     error: float | None = None  # weighted local error estimate (<= 1: within tolerance)
     order: int = 1  # of the step's formula
     rejected: int = 0  # attempts rejected by the error estimate
+    # the estimated local error of the step, a local array of the state (None: no estimate)
+    local_error: object = field(default=None, repr=False, compare=False)
 
 
 class TimeStepper:
@@ -105,6 +107,8 @@ class TimeStepper:
         self.adaptive = getattr(tspec, "tol_T", None) is not None or \
             getattr(tspec, "tol_u", None) is not None
         self._estimator = None
+        self.local_error = None  # of the last step with an estimate
+        self._half = None  # the first step was taken as two halves of this size
 
     # ------------------------------------------------------------------ state
     def state(self) -> dict:
@@ -153,6 +157,13 @@ class TimeStepper:
             return res, minJ, f"inverted element (min J = {minJ:.3g})"
         return res, minJ, None
 
+    def _estimator_of_problem(self) -> ErrorEstimator:
+        if self._estimator is None:
+            self._estimator = ErrorEstimator(self.problem.state_blocks(free_only=True), self.tspec,
+                                             self.problem.cfg.T_core,
+                                             self.problem.mesh.comm)
+        return self._estimator
+
     def _error(self, h: float) -> float | None:
         """The weighted local error of the converged step of size ``h`` (None: no error
         control, or not yet the history the estimate needs)."""
@@ -162,12 +173,46 @@ class TimeStepper:
         hist = self.problem.history()
         if any(dh is None for dh in past) or len(hist) < q + 2:
             return None
-        if self._estimator is None:
-            self._estimator = ErrorEstimator(self.problem.state_blocks(free_only=True), self.tspec,
-                                             self.problem.cfg.T_core,
-                                             self.problem.mesh.comm)
-        errs = self._estimator(q, h, past, hist[0].x.array, [f.x.array for f in hist[1:]])
+        est = self._estimator_of_problem()
+        errs = est(q, h, past, hist[0].x.array, [f.x.array for f in hist[1:]])
+        self.local_error = est.local_error
         return max(errs.values()) if errs else None
+
+    def _doubled_start(self, t, h, res, observers):
+        """The first step of an adaptive run (no history for an estimate), checked by step
+        doubling: the converged step of ``h`` is kept aside, and two backward Euler half
+        steps are taken; their difference estimates the error of the two half steps (it is
+        (1 − 2^−1) of the full step's error for backward Euler, so the estimate is on the
+        safe side).  Accepted: the state is that of the half steps, the history holds the
+        midpoint, and :attr:`_half` tells :meth:`run` that both past steps were h/2.
+        Returns (result, min J, reason or None, error)."""
+        p = self.problem
+        y_full = p.w.x.array.copy()
+        saved = [f.x.array.copy() for f in p.history()[1:]]
+        p.restore()
+        total = [res]
+        r1, _, why = self._attempt(t + h / 2, h / 2, observers)
+        total.append(r1)
+        minJ = None
+        if why is None:
+            p.commit()
+            r2, minJ, why = self._attempt(t + h, h / 2, observers)
+            total.append(r2)
+        res = replace(total[-1], **{k: sum(getattr(r, k) for r in total) for k in
+                                    ("iterations", "linear_iterations", "assemble_time",
+                                     "solve_time")})
+        err = None
+        if why is None:
+            est = self._estimator_of_problem()
+            errs = est.weighted(p.w.x.array - y_full, p.w.x.array)
+            self.local_error = est.local_error
+            err = max(errs.values()) if errs else 0.0
+            self._half = h / 2
+        if why is not None or err > 1.0:
+            for f, a in zip(p.history()[1:], saved):
+                f.x.array[:] = a
+            self._half = None
+        return res, minJ, why, err
 
     def _fail(self, t, h, step, why, cut, rejected):
         ts = self.tspec
@@ -187,8 +232,11 @@ class TimeStepper:
         ts = self.tspec
         cut = rejected = 0
         while True:
+            self.local_error = None
             res, minJ, why = self._attempt(t + h, h, observers)
             err = self._error(h) if why is None else None
+            if why is None and self.adaptive and self.dt_prev is None:
+                res, minJ, why, err = self._doubled_start(t, h, res, observers)
             if why is None and (err is None or err <= 1.0):
                 return res, minJ, h, cut, err, rejected
             self.problem.restore()
@@ -245,13 +293,16 @@ class TimeStepper:
                 t, self._step_size(t, dt), step, observers)
             self.problem.commit()
             t, step = t + h, step + 1
-            self.dt_prev2, self.dt_prev = self.dt_prev, h
+            self.dt_prev2, self.dt_prev = (self._half, self._half) if self._half else \
+                (self.dt_prev, h)
+            self._half = None
             dt = self.dt_next = self._grow(dt, h, res, cut, err)
             rec = StepRecord(step=step, t=t, dt=h, newton=res.iterations,
                              linear=res.linear_iterations, cutbacks=cut,
                              wall=_time.perf_counter() - wall0, assemble=res.assemble_time,
                              solve=res.solve_time, min_J=minJ, error=err,
-                             order=self._order, rejected=rejected)
+                             order=self._order, rejected=rejected,
+                             local_error=self.local_error)
             for obs in observers:
                 obs.on_step(rec)
             if should_stop is not None and should_stop():

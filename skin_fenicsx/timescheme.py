@@ -111,6 +111,7 @@ class ErrorEstimator:
         self.fields = [(k, idx, tols[k], T_core if k == "T" else 0.0)
                        for k, idx in blocks.items() if tols.get(k) is not None]
         self.rel = tspec.tol_rel
+        self.local_error = None  # the estimate of the last call, a local array of the state
 
     def __call__(self, order: int, h: float, past_steps, y_c: np.ndarray,
                  history: list[np.ndarray]) -> dict[str, float]:
@@ -122,6 +123,12 @@ class ErrorEstimator:
         weights = extrapolation_weights(past, h)
         y_p = sum(wk * yk for wk, yk in zip(weights, history[:order + 1]))
         e = milne_factor(order, h, past_steps) * (y_c - y_p)
+        return self.weighted(e, y_c)
+
+    def weighted(self, e: np.ndarray, y_c: np.ndarray) -> dict[str, float]:
+        """{field: weighted error} of the local error estimate ``e`` of the step to ``y_c``
+        (kept as :attr:`local_error`)."""
+        self.local_error = e
         out = {}
         for name, idx, tol, ref in self.fields:
             scale = tol + self.rel * np.abs(y_c[idx] - ref)

@@ -11,7 +11,7 @@ import pytest
 from dolfinx import fem
 from mpi4py import MPI
 
-from conftest import coarse, shortened
+from conftest import CONFIGS, coarse, shortened
 from skin_fenicsx import compat, logs
 from skin_fenicsx.checkpoint import Checkpointer
 from skin_fenicsx.config import TimeSpec, load_config
@@ -55,7 +55,7 @@ class Calls(Observer):
 
 
 def _fake_stepper(ok, **time):
-    spec = replace(TimeSpec(), **{"t_end": 2.0, "dt_max": 1.0, "dt_initial": 1.0,
+    spec = replace(TimeSpec(), **{"t_end": 2.0, "dt_max": 1.0, "dt_initial": 1.0, "dt_min": 1e-4,
                                   "growth": 2.0, "easy_newton": 4, **time})
     p = FakeProblem()
     return TimeStepper(p, FakeNewton(p, ok), spec, check_J=False)
@@ -212,3 +212,24 @@ def test_observers_do_not_change_the_solution():
         states.append(problem.w.x.array.copy())
         newton.destroy()
     assert np.array_equal(states[0], states[1])
+
+
+def test_accumulated_time_error_estimate_bounds_the_time_error_at_the_probes(shared_tmp):
+    """Rigid conductor, 3 s from the 90 °C jump, BDF2 at tol_T = 0.05 K against the same
+    mesh at 1e-3 K: the summed local estimates at each probe (summary.json) are at least
+    the time error there, and within a factor 10 of it (the bound is not vacuous)."""
+    from skin_fenicsx.evidence.convergence import interp_curves
+
+    cfg = coarse(load_config(CONFIGS / "rigid_conductor.yaml"), t_end=3.0)
+
+    def run(tol, name):
+        c = replace(cfg, time=replace(cfg.time, scheme="bdf2", tol_T=tol, dt_initial=0.01,
+                                      dt_min=1e-9))
+        summary = run_scene(c, shared_tmp / name, overwrite=True, quiet=True)
+        return summary, RunDirectory(shared_tmp / name).probes()
+
+    _, ref = run(1e-3, "ref")
+    summary, p = run(0.05, "tol")
+    err = np.max(np.abs(interp_curves(ref, p.t) - p.values), axis=0)
+    est = np.array([summary["time_error_at_probes_K"][k] for k in p.labels])
+    assert np.all(est >= err) and np.all(est <= 10 * err), (est, err)

@@ -23,9 +23,11 @@ def _level(cfg, k):
     return geo, x
 
 
-@pytest.mark.parametrize("width", [12.0, 9.0])  # square, and y outer cells rounded
-def test_levels_are_nested_and_multiply_every_count(width):
+@pytest.mark.parametrize("width, patch", [(12.0, 1.0), (9.0, 1.0), (12.0, 0.6)])
+def test_levels_are_nested_and_multiply_every_count(width, patch):
+    """Square and oblong (y outer cells rounded); uniform and graded across the patch."""
     cfg = coarse(load_config(CONFIGS / "demo.yaml"), width=width)  # graded 1.3 in-plane
+    cfg = replace(cfg, mesh=replace(cfg.mesh, patch_cells=3, patch_progression=patch))
     (g0, x0), (g1, x1) = _level(cfg, 0), _level(cfg, 1)
     dist, _ = cKDTree(x1).query(x0)
     # gmsh places nodes to about 1e-8 mm of round-off; cells are 0.01 mm thick at least
@@ -49,6 +51,23 @@ def test_a_non_nested_grading_would_be_caught():
     _, x1 = _level(regraded, 0)
     dist, _ = cKDTree(x1).query(x0)
     assert dist.max() > 1e-3
+
+
+def test_patch_grading_shrinks_cells_towards_the_punch_edge():
+    cfg = coarse(load_config(CONFIGS / "demo.yaml"))
+    cfg = replace(cfg, mesh=replace(cfg.mesh, patch_cells=4, patch_progression=0.5))
+    _, x = _level(cfg, 0)
+    a = cfg.indenter.half_width
+    xs = np.unique(np.round(x[x[:, 0] <= a + 1e-9, 0], 7))
+    h = np.diff(xs)
+    assert len(h) == 4 and np.allclose(h[1:] / h[:-1], 0.5) and np.isclose(xs[-1], a)
+
+
+def test_patch_grading_is_checked():
+    with pytest.raises(ConfigError, match="mesh.patch_progression"):
+        config_from_dict({"mesh": {"patch_progression": 1.5}})
+    with pytest.raises(ConfigError, match="mesh.patch_progression.*hexahedron"):
+        config_from_dict({"mesh": {"patch_progression": 0.5, "cell_type": "tetrahedron"}})
 
 
 def test_refine_is_checked():

@@ -107,7 +107,7 @@ class FakeNewton:
 
 
 def _stepper(ok, monkeypatch, minJ=lambda p: 0.9, **time):
-    spec = replace(TimeSpec(), **{"t_end": 4.0, "dt_max": 1.0, "dt_initial": 1.0,
+    spec = replace(TimeSpec(), **{"t_end": 4.0, "dt_max": 1.0, "dt_initial": 1.0, "dt_min": 1e-4,
                                   "growth": 2.0, "easy_newton": 4, **time})
     p = FakeProblem()
     n = FakeNewton(p, ok)

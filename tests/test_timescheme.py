@@ -123,7 +123,7 @@ def test_estimate_tracks_the_true_local_error_within_a_factor_of_3(erfc_referenc
 # ----------------------------------------------------------- rejected steps
 def test_a_rejected_step_leaves_the_state_bitwise_as_before():
     cfg = _time(coarse(load_config(CONFIGS / "demo.yaml"), t_end=2.0), scheme="bdf2",
-                dt_initial=0.05, dt_max=1.0, tol_T=0.02, tol_u=1e-3, growth=4.0)
+                dt_initial=0.05, dt_max=1.0, tol_T=0.02, tol_u=1e-3, growth=4.0, dt_min=1e-8)
     problem = build_problem(cfg)
     newton, stepper = build_solvers(problem, cfg)
     saved, checked = {}, []
@@ -165,7 +165,7 @@ class _StopAfter(Observer):
 @pytest.mark.serial
 def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(tmp_path):
     cfg = _time(coarse(load_config(CONFIGS / "demo.yaml"), t_end=3.0), scheme="bdf2",
-                dt_initial=0.05, dt_max=1.0, tol_T=0.05, tol_u=1e-3)
+                dt_initial=0.05, dt_max=1.0, tol_T=0.05, tol_u=1e-3, dt_min=1e-8)
     cfg = replace(cfg, output=replace(cfg.output, checkpoint_every=0))
     run_scene(cfg, tmp_path / "full", quiet=True)
     with pytest.raises(SceneInterrupted):
@@ -177,12 +177,92 @@ def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(tmp_pat
     # the tolerance
     assert len(a.t) == len(b.t) > 8 and np.allclose(a.t, b.t, rtol=0, atol=1e-6)
     assert np.abs(a.values - b.values).max() < 1e-2 * cfg.time.tol_T
-    # steps.csv: every step once, with its error estimate (none for the first two)
+    # steps.csv: every step once, with its error estimate (the first by step doubling)
     rows = [np.genfromtxt(tmp_path / d / "steps.csv", delimiter=",", names=True)
             for d in ("part", "full")]
     assert np.array_equal(rows[0]["step"], np.arange(1, len(a.t)))
     assert np.allclose(rows[0]["dt_s"], rows[1]["dt_s"], rtol=1e-5)
     err = rows[1]["error"]
-    assert np.isnan(err[:2]).all() and np.all(err[2:] <= 1.0)
+    assert np.all(err <= 1.0)  # NaN (no estimate) fails too
     assert RunDirectory(tmp_path / "full").summary()["steps"]["max_error"] == \
         pytest.approx(np.nanmax(err))
+
+
+# ------------------------------------------- erfc case: discontinuous start, global error
+ERFC_TIMES = (0.02, 0.05, 0.1, 0.25, 0.5, 1.0)  # common output times (breakpoints), s
+
+
+def _erfc_run(**time):
+    """The erfc case (surface stepped to 90 °C at t = 0) to t = 1 s with the ``time``
+    changes: (the free nodal ϑ at ERFC_TIMES as rows, the StepRecorder)."""
+    cfg = _time(load_config(CONFIGS / "verification" / "erfc_transient.yaml"), **time)
+    problem = build_problem(cfg)
+    newton, stepper = build_solvers(problem, cfg)
+    stepper.breakpoints = sorted(set(stepper.breakpoints) | set(ERFC_TIMES))
+    free = problem.state_blocks(free_only=True)["T"]
+    states = {}
+
+    class Grab(Observer):
+        def on_step(self, rec):
+            for t in ERFC_TIMES:
+                if abs(rec.t - t) < 1e-9:
+                    states[t] = problem.w.x.array[free].copy()
+
+    rec = StepRecorder()
+    stepper.run(0.0, cfg.time.dt_initial, observers=[Grab(), rec])
+    newton.destroy()
+    return np.array([states[t] for t in ERFC_TIMES]), rec
+
+
+def _max_error(a, b):
+    """max over the output times and the nodes (all ranks) of |a − b| (K), per time."""
+    local = np.abs(a - b).max(axis=1) if a.shape[1] else np.zeros(len(a))
+    return COMM.allreduce(local, op=MPI.MAX)
+
+
+def test_a_tight_tolerance_survives_the_round_off_floor_of_tiny_steps():
+    """BDF2 with tol_T = 1e-3 K from the jump: the controller takes Δt down to ~1.5e-6 s;
+    below ~1e-5 s the thermal residual cannot fall under its round-off (~1.5e-16/Δt
+    N mm/s: ε times c_F ϑ/Δt), which is above atol_T and rtol ‖R⁰‖.  Newton accepts such
+    an iterate when its update is at round-off (CONVERGED_SNORM_RELATIVE) instead of
+    failing with DIVERGED_MAX_IT; the run reaches t_end with no cutback (with the
+    residual test alone it died of cutbacks, at Δt of a few 1e-9 s)."""
+    _, rec = _erfc_run(scheme="bdf2", tol_T=1e-3, dt_min=1e-12, dt_initial=1e-4)
+    assert rec.records[-1].t == pytest.approx(1.0)
+    assert min(r.dt for r in rec.records) < 1e-5
+    assert any(r.reason == "CONVERGED_SNORM_RELATIVE" for r in rec.results)
+    assert not any("converge" in why for _, _, why in rec.rejects), rec.rejects
+    assert all(r.cutbacks == 0 for r in rec.records)
+
+
+@pytest.fixture(scope="module")
+def erfc_tight():
+    """The erfc case by BDF2 with tol_T = 5e-4 K: 100 times tighter than the runs it
+    judges; its own time error is ~5e-3 K (against tol_T = 5e-7 K)."""
+    return _erfc_run(scheme="bdf2", tol_T=5e-4, tol_rel=0.0, dt_min=1e-14, dt_max=0.2,
+                     dt_initial=1e-6)[0]
+
+
+#: Measured max over ERFC_TIMES of the global error / tol_T at tol_T = 0.05 K: 1.56 (BDF2)
+#: and 6.1 (BE).  The controller bounds the error per step, so the global error is a
+#: multiple of tol_T that grows as tol_T falls (∝ tol_T^(-1/(p+1))).
+ERFC_BOUND = {"bdf2": 2.5, "be": 9.0}
+
+
+@pytest.mark.parametrize("dt0", [1e-6, 1e-2])
+@pytest.mark.parametrize("scheme", ["bdf2", "be"])
+def test_an_adaptive_run_on_the_erfc_case_meets_its_tolerance(erfc_tight, scheme, dt0):
+    """The global time error at common output times (same mesh: no space error) stays
+    within a stated multiple of tol_T; as many fixed steps without error control miss it
+    by far (they under-resolve the start), so the bound can fail.  A first step of 1e-2 s
+    meets it too: the first step is checked by step doubling (unchecked, it left 1.6 K,
+    33 tol_T, at t = 0.02 s)."""
+    tol = 0.05
+    states, rec = _erfc_run(scheme=scheme, tol_T=tol, tol_rel=0.0, dt_min=1e-14, dt_max=0.2,
+                            dt_initial=dt0)
+    ratio = _max_error(states, erfc_tight) / tol
+    assert ratio.max() <= ERFC_BOUND[scheme], ratio
+    assert all(r.error is None or r.error <= 1.0 for r in rec.records)
+    n = len(rec.records)
+    fixed, _ = _erfc_run(scheme=scheme, dt_max=1.0 / n, dt_initial=1.0 / n)
+    assert (_max_error(fixed, erfc_tight) / tol).max() > 3 * ERFC_BOUND[scheme]

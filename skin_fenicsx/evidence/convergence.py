@@ -1,0 +1,380 @@
+"""Convergence of a scene's answers in space and time, and the reference they converge to.
+
+The study of ``scripts/convergence.py`` (written to ``docs/accuracy.md``):
+
+* a **space ladder**: nested levels ``mesh.refine`` = 0, 1, 2 of one base mesh (every cell
+  count doubled per level, graded spacings subdivided), all with the same fixed-step
+  BDF2, so that their differences are spatial only;
+* a **time ladder**: fixed-step BDF2 with Δt halved three times on one level, so that
+  their differences are temporal only;
+* the **reference**: the finest space-ladder run, corrected by Richardson extrapolation
+  in space (order observed on the ladder) and in time (the time ladder's finest run minus
+  the coarsest, plus its own extrapolated remainder).  Space and time errors are assumed
+  to add; the space correction is taken at the ladder's Δt and the time correction on the
+  ladder's level, and the report says how large both are.  The error estimate of the
+  reference is the spread between extrapolating with the observed and with the formal
+  order (2 in space for Q1, 2 in time for BDF2);
+* **configurations** (every ladder run, the paper's setting, adaptive runs, the shipped
+  accurate configs): their error against the reference, with wall time and memory.
+
+The measures (:data:`MEASURES`): the four probe curves, max over 0–t_end of |Δϑ| (K) at
+the reference's times (a curve with other times is interpolated monotonically per load
+stage, which for adaptive runs is accurate because their steps are short where the
+curve bends); the punch force and the mean ‖σ‖ over the dermis under the patch at the
+stress times (relative error).  The peak cell ‖σ‖ at the punch edge is singular and is
+not used.
+
+Every case is one ``mpirun -n RANKS skin-fenicsx run`` of the scene's YAML with ``--set``
+overrides, in ``OUT/<scene>/<case>/``; a completed run is reused.
+"""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .. import logs
+from ..rundir import ProbeCurves, RunDirectory
+from .bench import LAYERS, MESHES, launcher_free_env
+from .report import ROOT
+
+__all__ = ["Case", "Study", "STUDIES", "run_case", "run_study", "Ladder", "ladder",
+           "extrapolate", "Reference", "reference", "case_error", "stress_values",
+           "STRESS_KEYS", "interp_curves", "BASES"]
+
+log = logs.get_logger("bench")
+
+#: Base meshes of the ladders: the benchmark's levels and a tiny one for smoke runs.
+BASES = {**MESHES, "T": dict(patch_cells=1, outer_cells=2, outer_progression=1.0,
+                             layers=(1, 1, 1, 1))}
+
+#: The stress measures: snapshot key -> short name.
+STRESS_KEYS = {"punch_force_N": "punch force",
+               "mean_cauchy_stress_norm_under_patch_dermis": "mean ‖σ‖ dermis under patch"}
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of a scene: base mesh (a key of :data:`bench.MESHES` or ``config``: the
+    scene file's own), nested level, scheme, fixed Δt or error tolerance (K; tol_u is
+    1e-3 tol_T mm), end time."""
+    mesh: str
+    level: int = 0
+    scheme: str = "bdf2"
+    dt: float | None = 0.5
+    tol_T: float | None = None
+    t_end: float = 50.0
+    config: str | None = None  # another YAML file instead of the scene's (shipped configs)
+
+    @property
+    def name(self) -> str:
+        """The folder name of the case."""
+        if self.config:
+            return Path(self.config).stem
+        step = f"tol{self.tol_T:g}" if self.tol_T is not None else f"dt{self.dt:g}"
+        end = "" if self.t_end == 50.0 else f"_to{self.t_end:g}"
+        return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}"
+
+    def overrides(self, stress_times) -> list[str]:
+        """The ``--set`` arguments of the case."""
+        if self.config:
+            return []
+        out = []
+        if self.mesh in BASES:
+            m = dict(BASES[self.mesh])
+            for layer, cells in zip(LAYERS, m.pop("layers")):
+                out.append(f"layers.{layer}.cells={cells}")
+            out += [f"mesh.{k}={v}" for k, v in m.items()]
+        out += [f"mesh.refine={self.level}", f"time.scheme={self.scheme}",
+                f"time.t_end={self.t_end:g}"]
+        if self.tol_T is not None:
+            out += [f"time.tol_T={self.tol_T:g}", f"time.tol_u={1e-3 * self.tol_T:g}",
+                    "time.dt_initial=0.01"]
+        else:
+            out += [f"time.dt_max={self.dt:g}", f"time.dt_initial={self.dt:g}"]
+        times = [t for t in stress_times if t <= self.t_end] or [self.t_end]
+        return out + ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
+
+
+@dataclass(frozen=True)
+class Study:
+    """The ladders and configurations of one scene."""
+    scene: str  # configs/<scene>.yaml
+    space: tuple  # Cases, coarse to fine, same time scheme
+    time: tuple  # Cases, coarse to fine Δt, same mesh
+    configs: tuple = ()  # further Cases whose error is reported
+    stress_times: tuple = (12.5, 25.0)
+    mechanics: bool = True
+    formal_space: float = 2.0
+    formal_time: float = 2.0
+
+    @property
+    def cases(self) -> list[Case]:
+        """Every case, each once, ladders first."""
+        seen, out = set(), []
+        for c in (*self.space, *self.time, *self.configs):
+            if c.name not in seen:
+                seen.add(c.name)
+                out.append(c)
+        return out
+
+
+def _study(scene: str, mechanics: bool, t_end: float = 50.0, levels=(0, 1, 2),
+           dts=(0.5, 0.25, 0.125, 0.0625), extra=(), base: str = "G1") -> Study:
+    space = tuple(Case(base, k, "bdf2", dts[0], t_end=t_end) for k in levels)
+    times = tuple(Case(base, levels[0], "bdf2", dt, t_end=t_end) for dt in dts)
+    return Study(scene, space, times, tuple(extra), mechanics=mechanics,
+                 stress_times=(12.5, 25.0) if t_end >= 25.0 else (t_end,))
+
+
+def _configs(scene: str) -> tuple:
+    accurate = ROOT / "configs" / "accurate" / f"{scene}.yaml"
+    return (Case("P", 0, "be", 0.5),  # the paper's setting
+            Case("G1", 1, "be", 0.5),
+            Case("G1", 1, "bdf2", tol_T=0.1), Case("G1", 1, "bdf2", tol_T=0.03),
+            *((Case("config", config=str(accurate.relative_to(ROOT))),)
+              if accurate.is_file() else ()))
+
+
+#: The studies of ``scripts/convergence.py``; ``smoke`` is its ``--quick`` (3 s, tiny).
+STUDIES = {
+    "full": _study("full", True, extra=_configs("full")),
+    "rigid_conductor": _study("rigid_conductor", False,
+                              extra=_configs("rigid_conductor")),
+    "smoke": _study("full", True, t_end=2.0, levels=(0, 1, 2), dts=(1.0, 0.5, 0.25),
+                    extra=(Case("T", 1, "bdf2", tol_T=0.3, t_end=2.0),), base="T"),
+}
+
+
+# ------------------------------------------------------------------------ running
+def _command(study: Study, case: Case, out: Path, ranks: int) -> list[str]:
+    exe = Path(sys.executable).with_name("skin-fenicsx")
+    cfg = case.config or f"configs/{study.scene}.yaml"
+    cmd = ["mpirun", "-n", str(ranks), str(exe), "run", cfg, "--output", str(out),
+           "--overwrite", "--quiet"]
+    for s in case.overrides(study.stress_times):
+        cmd += ["--set", s]
+    return cmd
+
+
+def run_case(study: Study, case: Case, base: Path, ranks: int, force: bool = False) -> Path:
+    """Run one case (unless a completed run is stored), return its run directory.
+
+    Parameters
+    ----------
+    study
+        The study (scene file and stress times).
+    case
+        The case.
+    base
+        The study's folder; the case goes to ``base/<case name>/``.
+    ranks
+        MPI ranks.
+    force
+        Run again even if completed.
+
+    Returns
+    -------
+    Path
+        The run directory (its ``summary.json`` says whether it completed).
+    """
+    out = Path(base) / case.name
+    run = RunDirectory(out)
+    if not force and run.is_run() and run.summary().get("status") == "completed":
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = _command(study, case, out, ranks)
+    log.info(f"[convergence] {study.scene}/{case.name}: {' '.join(cmd[3:6])} ...")
+    t0 = time.perf_counter()
+    with open(out.parent / f"{case.name}.log", "w") as fh:
+        fh.write(" ".join(cmd) + "\n")
+        fh.flush()
+        env = launcher_free_env(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+                                OMPI_MCA_rmaps_base_oversubscribe="1", OPENBLAS_NUM_THREADS="1",
+                                OMP_NUM_THREADS="1")
+        rc = subprocess.run(cmd, env=env, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
+    log.info(f"[convergence]   exit {rc} after {time.perf_counter() - t0:.0f} s")
+    return out
+
+
+def run_study(study: Study, base: Path, ranks: int, force: bool = False) -> Path:
+    """Run every case of a study that is not stored; return ``base/<scene>``."""
+    out = Path(base) / study.scene
+    for case in study.cases:
+        run_case(study, case, out, ranks, force)
+    return out
+
+
+# ------------------------------------------------------------------------ analysis
+def interp_curves(curves: ProbeCurves, t: np.ndarray, stops=(25.0,)) -> np.ndarray:
+    """values[time, probe] at ``t``: monotone cubic (PCHIP) interpolation of the run's
+    curves within each load stage (the stages meet at ``stops``, where every run lands)."""
+    from scipy.interpolate import PchipInterpolator
+
+    out = np.full((len(t), len(curves.labels)), np.nan)
+    edges = [-np.inf, *stops, np.inf]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        src = (curves.t >= lo - 1e-9) & (curves.t <= hi + 1e-9)
+        dst = (t >= lo - 1e-9) & (t <= hi + 1e-9)
+        if src.sum() >= 2 and dst.any():
+            out[dst] = PchipInterpolator(curves.t[src], curves.values[src])(t[dst])
+    return out
+
+
+def stress_values(run: RunDirectory, times) -> dict:
+    """{(key, t): value} of the stress measures at the snapshot times (missing: absent)."""
+    snaps = run.summary().get("snapshots", {})
+    out = {}
+    for t in times:
+        snap = snaps.get(f"{t:g}", {})
+        for key in STRESS_KEYS:
+            if snap.get(key) is not None:
+                out[(key, t)] = float(snap[key])
+    return out
+
+
+@dataclass
+class Ladder:
+    """Differences along a ladder of runs at common times: per probe, max over time of
+    |c_{k+1} − c_k| (K) and the observed orders log2 of their ratios; the same for the
+    stress measures (relative)."""
+    names: list
+    t: np.ndarray
+    curves: list  # values[time, probe] per rung
+    labels: tuple
+    diffs: np.ndarray  # [rung pair, probe]
+    orders: np.ndarray  # [rung triple, probe]
+    stress: list  # {(key, t): value} per rung
+    stress_orders: dict = field(default_factory=dict)  # (key, t) -> [orders]
+
+
+def _orders(d: np.ndarray) -> np.ndarray:
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.log2(d[:-1] / d[1:])
+
+
+def ladder(dirs: list[Path], stress_times, t: np.ndarray | None = None) -> Ladder:
+    """The :class:`Ladder` of run directories, coarse to fine, at the times ``t`` (default:
+    the coarsest run's output times), with the stress measures at ``stress_times``."""
+    runs = [RunDirectory(d) for d in dirs]
+    probes = [r.probes() for r in runs]
+    t = probes[0].t if t is None else t
+    curves = [interp_curves(p, t) for p in probes]
+    diffs = np.array([np.nanmax(np.abs(b - a), axis=0) for a, b in zip(curves, curves[1:])])
+    stress = [stress_values(r, stress_times) for r in runs]
+    s_orders = {}
+    for key in (stress[0] if stress else {}):
+        v = [s.get(key, np.nan) for s in stress]
+        d = np.abs(np.diff(v))
+        s_orders[key] = list(_orders(d)) if len(d) > 1 else []
+    return Ladder([d.name for d in dirs], t, curves, probes[0].labels, diffs,
+                  _orders(diffs) if len(diffs) > 1 else np.zeros((0, len(probes[0].labels))),
+                  stress, s_orders)
+
+
+def extrapolate(fine, coarse, p: float, ratio: float = 2.0):
+    """Richardson: the limit from two rungs at refinement ``ratio`` and order ``p``."""
+    return fine + (fine - coarse) / (ratio ** p - 1.0)
+
+
+def _usable(p: float, formal: float) -> float:
+    """The order used to extrapolate: the observed one, unless it is not a number or
+    outside [0.5, 2 formal] (then the formal order, and the report shows both)."""
+    return p if np.isfinite(p) and 0.5 <= p <= 2 * formal else formal
+
+
+@dataclass
+class Reference:
+    """The extrapolated reference: curves at ``t`` (K), its error estimate per probe (K),
+    the stress measures and their relative error estimates, and the orders used."""
+    t: np.ndarray
+    labels: tuple
+    curves: np.ndarray
+    error: np.ndarray
+    space_correction: np.ndarray  # max over time, per probe (K)
+    time_correction: np.ndarray
+    p_space: np.ndarray
+    p_time: np.ndarray
+    stress: dict  # (key, t) -> value
+    stress_error: dict  # (key, t) -> relative
+    stress_p: dict
+
+
+def _correction(lad: Ladder, formal: float):
+    """Richardson correction of the finest rung (curves) with the last observed orders,
+    and its spread against the formal order."""
+    p_obs = lad.orders[-1] if len(lad.orders) else np.full(len(lad.labels), formal)
+    p = np.array([_usable(x, formal) for x in p_obs])
+    fine, coarse = lad.curves[-1], lad.curves[-2]
+    corr = extrapolate(fine, coarse, p) - fine
+    spread = np.abs(corr - (extrapolate(fine, coarse, formal) - fine))
+    return corr, spread, p
+
+
+def _stress_reference(space: Ladder, tim: Ladder, formal_s: float, formal_t: float):
+    values, errors, orders = {}, {}, {}
+    for key in space.stress[-1]:
+        v = [s.get(key, np.nan) for s in space.stress]
+        w = [s.get(key, np.nan) for s in tim.stress]
+        ps = _usable(space.stress_orders.get(key, [np.nan])[-1] if space.stress_orders.get(key)
+                     else np.nan, formal_s)
+        pt = _usable(tim.stress_orders.get(key, [np.nan])[-1] if tim.stress_orders.get(key)
+                     else np.nan, formal_t)
+        cs = extrapolate(v[-1], v[-2], ps) - v[-1]
+        ct = (w[-1] - w[0]) + (extrapolate(w[-1], w[-2], pt) - w[-1]) if len(w) > 1 else 0.0
+        values[key] = v[-1] + cs + ct
+        spread = abs(cs - (extrapolate(v[-1], v[-2], formal_s) - v[-1]))
+        spread += abs((extrapolate(w[-1], w[-2], pt) - w[-1])
+                      - (extrapolate(w[-1], w[-2], formal_t) - w[-1])) if len(w) > 1 else 0.0
+        errors[key] = spread / abs(values[key]) if values[key] else math.nan
+        orders[key] = (ps, pt)
+    return values, errors, orders
+
+
+def reference(space: Ladder, tim: Ladder, formal_space: float = 2.0,
+              formal_time: float = 2.0) -> Reference:
+    """The reference of a study from its space and time ladders (same output times).
+
+    Parameters
+    ----------
+    space
+        Nested mesh levels at one fixed Δt, coarse to fine.
+    tim
+        Δt halved along the ladder, coarse to fine, on one mesh; its coarsest Δt is the
+        space ladder's.
+    formal_space, formal_time
+        The formal orders (for the error estimate of the reference).
+
+    Returns
+    -------
+    Reference
+    """
+    cs, es, ps = _correction(space, formal_space)
+    ct_fine, et, pt = _correction(tim, formal_time)
+    ct = (tim.curves[-1] - tim.curves[0]) + ct_fine  # time error of the space ladder's Δt
+    curves = space.curves[-1] + cs + ct
+    sv, se, sp = _stress_reference(space, tim, formal_space, formal_time)
+    return Reference(space.t, space.labels, curves, np.nanmax(es, axis=0) + np.nanmax(et, axis=0),
+                     np.nanmax(np.abs(cs), axis=0), np.nanmax(np.abs(ct), axis=0), ps, pt,
+                     sv, se, sp)
+
+
+def case_error(run_dir: Path, ref: Reference) -> dict:
+    """The errors of one run against the reference: ``probe`` (per probe, K), ``probe_max``,
+    ``stress`` ({(key, t): relative}), ``stress_max``; None values if it did not complete."""
+    run = RunDirectory(run_dir)
+    if not run.is_run() or run.summary().get("status") != "completed":
+        return dict(probe=None, probe_max=None, stress={}, stress_max=None)
+    vals = interp_curves(run.probes(), ref.t)
+    per = np.nanmax(np.abs(vals - ref.curves), axis=0)
+    stress = {k: abs(v - ref.stress[k]) / abs(ref.stress[k])
+              for k, v in stress_values(run, sorted({k[1] for k in ref.stress})).items()
+              if k in ref.stress and ref.stress[k]}
+    return dict(probe=per, probe_max=float(np.max(per)), stress=stress,
+                stress_max=max(stress.values()) if stress else None)

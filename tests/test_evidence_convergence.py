@@ -1,0 +1,105 @@
+"""The convergence study (skin_fenicsx.evidence.convergence, accuracy_report).
+
+On run directories written here by hand, whose curves are an exact solution plus errors
+of known order in space and in time, the observed orders are those orders, the
+extrapolated reference is the exact solution, and a case's error is its known offset.
+``scripts/convergence.py --quick`` runs end to end.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from skin_fenicsx.evidence import accuracy_report, convergence as cv
+from test_evidence_bench import write_run
+
+T = np.linspace(0.0, 50.0, 101)
+
+
+def exact(t):
+    return np.column_stack([40 * (1 - np.exp(-t / (k + 2))) + 0 * t for k in range(4)])
+
+
+def space_error(t):
+    return np.column_stack([np.sin(t / 7 + k) + 1.5 for k in range(4)])
+
+
+def time_error(t):
+    return np.column_stack([np.cos(t / 5 + k) for k in range(4)])
+
+
+def snap(force, sigma):
+    return {"25": {"punch_force_N": force,
+                   "mean_cauchy_stress_norm_under_patch_dermis": sigma}}
+
+
+@pytest.fixture(params=[(2.0, 2.0), (1.0, 2.0), (2.0, 1.3)], ids=["p2q2", "p1q2", "p2q1.3"])
+def synthetic(tmp_path, request):
+    """A study of three levels and three steps with errors A h^p (space) and B Δt^q (time)."""
+    p, q = request.param
+    st = cv.Study("scene", tuple(cv.Case("G1", k, "bdf2", 0.5) for k in range(3)),
+                  tuple(cv.Case("G1", 0, "bdf2", dt) for dt in (0.5, 0.25, 0.125)),
+                  (cv.Case("P", 0, "be", 0.5),), stress_times=(25.0,))
+    out = tmp_path / "scene"
+
+    def curve(level, dt):
+        return exact(T) + 0.8 * 2.0 ** (-p * level) * space_error(T) + 3.0 * dt ** q * \
+            time_error(T)
+
+    def stress(level, dt):
+        return snap(1.0 + 0.2 * 2.0 ** (-p * level) + 0.4 * dt ** q,
+                    0.5 - 0.1 * 2.0 ** (-p * level) + 0.2 * dt ** q)
+
+    for c in (*st.space, *st.time):
+        write_run(out / c.name, T, curve(c.level, c.dt), snapshots=stress(c.level, c.dt))
+    write_run(out / st.configs[0].name, T, exact(T) + 0.05, snapshots=snap(1.01, 0.5))
+    return st, tmp_path, p, q
+
+
+def test_orders_and_reference_are_recovered(synthetic):
+    st, base, p, q = synthetic
+    a = accuracy_report.analyse(st, base)
+    assert np.allclose(a.space.orders[-1], p, atol=1e-9)
+    assert np.allclose(a.time.orders[-1], q, atol=1e-9)
+    assert np.max(np.abs(a.ref.curves - exact(T))) < 1e-9
+    assert a.ref.stress[("punch_force_N", 25.0)] == pytest.approx(1.0, abs=1e-12)
+    assert a.ref.stress[("mean_cauchy_stress_norm_under_patch_dermis", 25.0)] == \
+        pytest.approx(0.5, abs=1e-12)
+    # the error estimate of the reference is the spread against the formal order 2
+    assert (np.max(a.ref.error) < 1e-9) == (p == 2.0 and q == 2.0)
+
+
+def test_case_error_is_the_offset_and_the_report_is_written(synthetic, tmp_path):
+    st, base, _, _ = synthetic
+    a = accuracy_report.analyse(st, base)
+    row = next(r for r in a.rows if r["case"].mesh == "P")
+    assert np.allclose(row["probe"], 0.05, atol=1e-9)
+    assert row["stress_max"] == pytest.approx(0.01, rel=1e-9)
+    doc = tmp_path / "docs" / "accuracy.md"
+    accuracy_report.write_report([a], doc, "test", 1)
+    text = doc.read_text()
+    assert "Scene `scene`" in text and doc.with_suffix(".png").is_file()
+    ref = np.loadtxt(doc.parent / "reference" / "scene_probes.csv", delimiter=",", skiprows=2)
+    assert np.max(np.abs(ref[:, 1:] - exact(T))) < 1e-5  # written with 6 decimals
+
+
+def test_adaptive_curves_are_interpolated_within_each_load_stage():
+    t = np.array([0.0, 0.1, 0.4, 1.0, 25.0, 25.2, 26.0, 50.0])
+    v = np.column_stack([np.where(t <= 25, t, 50 - t)] * 4)
+    curves = cv.ProbeCurves(t, ("a", "b", "c", "d"), v)
+    got = cv.interp_curves(curves, np.array([0.5, 24.5, 25.0, 25.5, 40.0]))
+    assert np.allclose(got[:, 0], [0.5, 24.5, 25.0, 24.5, 10.0])
+
+
+def test_convergence_quick_runs(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "convergence.py"), "--quick",
+                        "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    text = (tmp_path / "accuracy.md").read_text()
+    assert "### Error of each configuration" in text and "tol_T 0.3 K" in text
