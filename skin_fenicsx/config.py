@@ -273,6 +273,10 @@ class TimeSpec:
                              help="a step with at most this many Newton iterations is easy")
     predictor: bool = param(True, help="linear extrapolation of the state as Newton's "
                                        "initial guess")
+    restart_at_jumps: bool = param(True, help="start the multistep history and the error "
+                                              "control afresh at `indenter.t_press`, where "
+                                              "the patch temperature jumps (BDF2 through "
+                                              "the jump differentiates across it)")
     scheme: str = param("be", choices=("be", "bdf2"),
                         help="backward Euler (first order) or variable-step BDF2 (second "
                              "order; its first step is backward Euler)")

@@ -61,6 +61,7 @@ def build_solvers(problem: SkinProblem, cfg: Config, comm=MPI.COMM_WORLD):
     ind = cfg.indenter
     stepper = TimeStepper(problem, newton, cfg.time,
                           breakpoints=[ind.t_press, ind.t_release, *cfg.output.fields_at],
+                          restarts=[ind.t_press] if cfg.time.restart_at_jumps else (),
                           check_J=cfg.physics.mechanics,
                           quadrature_degree=cfg.solver.quadrature_degree)
     return newton, stepper

@@ -91,15 +91,20 @@ class TimeStepper:
         Reject a step whose converged state has det F <= 0 at a quadrature point.
     quadrature_degree
         Of the points where J is checked.
+    restarts
+        Times where the boundary data jump: the history is dropped there, so the next step
+        is a backward Euler step (checked by step doubling under error control, and no
+        longer than ``dt_initial``).
     """
 
     def __init__(self, problem, newton, tspec, breakpoints=(), check_J: bool = True,
-                 quadrature_degree: int = 2):
+                 quadrature_degree: int = 2, restarts=()):
         self.problem, self.newton, self.tspec = problem, newton, tspec
         self.breakpoints = sorted(set(float(b) for b in breakpoints if 0 < b < tspec.t_end)
                                   | {float(tspec.t_end)})
         self.check_J = check_J
         self.q = quadrature_degree
+        self.restarts = sorted(float(r) for r in restarts if 0 < r < tspec.t_end)
         self.dt_prev: float | None = None
         self.dt_prev2: float | None = None  # the step before dt_prev (BDF2's estimate)
         self.dt_next: float | None = None
@@ -109,16 +114,29 @@ class TimeStepper:
         self._estimator = None
         self.local_error = None  # of the last step with an estimate
         self._half = None  # the first step was taken as two halves of this size
+        # states in the history since the start or the last jump of the boundary data,
+        # w_n included: differences of states (BDF2's rate, the predictor, the error
+        # estimate) use only these, never one across a jump
+        self.run_len = 0
 
     # ------------------------------------------------------------------ state
     def state(self) -> dict:
         """The stepper's history (for checkpoints)."""
-        return dict(dt_prev=self.dt_prev, dt_prev2=self.dt_prev2, dt_next=self.dt_next)
+        return dict(dt_prev=self.dt_prev, dt_prev2=self.dt_prev2, dt_next=self.dt_next,
+                    run_len=self.run_len)
 
     def load_state(self, state: dict) -> None:
         """Restore :meth:`state`."""
         self.dt_prev, self.dt_next = state["dt_prev"], state["dt_next"]
         self.dt_prev2 = state.get("dt_prev2")
+        self.run_len = state.get("run_len", 3 if self.dt_prev2 else int(bool(self.dt_prev)))
+
+    def _order_wanted(self) -> int:
+        """2 (BDF2) when the scheme is BDF2 and the history since the last jump allows it:
+        two states for the formula, three when its error is estimated; else 1."""
+        if not getattr(self.problem, "bdf2", False):
+            return 1
+        return 2 if self.run_len >= (3 if self.adaptive else 2) else 1
 
     # ------------------------------------------------------------------- loop
     def _next_stop(self, t):
@@ -138,12 +156,13 @@ class TimeStepper:
     def _attempt(self, t_new, dt, observers):
         p = self.problem
         if getattr(p, "bdf2", False):  # a multistep formula needs the step before
-            self._order = p.set_time(t_new, dt, self.dt_prev)
+            self._order = p.set_time(t_new, dt, self.dt_prev if self._order_wanted() == 2
+                                     else None)
         else:
             p.set_time(t_new, dt)
             self._order = 1
         if self.tspec.predictor:
-            p.predict(dt, self.dt_prev)
+            p.predict(dt, self.dt_prev if self.run_len >= 2 else None)
         else:
             p.restore()
         res = self.newton.solve()
@@ -171,7 +190,7 @@ class TimeStepper:
             return None
         q, past = self._order, [self.dt_prev, self.dt_prev2][:self._order]
         hist = self.problem.history()
-        if any(dh is None for dh in past) or len(hist) < q + 2:
+        if self.run_len < q + 1 or any(dh is None for dh in past) or len(hist) < q + 2:
             return None
         est = self._estimator_of_problem()
         errs = est(q, h, past, hist[0].x.array, [f.x.array for f in hist[1:]])
@@ -179,12 +198,13 @@ class TimeStepper:
         return max(errs.values()) if errs else None
 
     def _doubled_start(self, t, h, res, observers):
-        """The first step of an adaptive run (no history for an estimate), checked by step
-        doubling: the converged step of ``h`` is kept aside, and two backward Euler half
-        steps are taken; their difference estimates the error of the two half steps (it is
-        (1 − 2^−1) of the full step's error for backward Euler, so the estimate is on the
-        safe side).  Accepted: the state is that of the half steps, the history holds the
-        midpoint, and :attr:`_half` tells :meth:`run` that both past steps were h/2.
+        """The first step of an adaptive run, and the first after a jump of the boundary
+        data (no history for an estimate), checked by step doubling: the converged step of
+        ``h`` is kept aside, and two backward Euler half steps are taken; their difference
+        estimates the error of the two half steps (it is (1 − 2^−1) of the full step's
+        error for backward Euler, so the estimate is on the safe side).  Accepted: the
+        state is that of the half steps, the history holds the midpoint, and :attr:`_half`
+        tells :meth:`run` that both past steps were h/2.
         Returns (result, min J, reason or None, error)."""
         p = self.problem
         y_full = p.w.x.array.copy()
@@ -235,7 +255,7 @@ class TimeStepper:
             self.local_error = None
             res, minJ, why = self._attempt(t + h, h, observers)
             err = self._error(h) if why is None else None
-            if why is None and self.adaptive and self.dt_prev is None:
+            if why is None and self.adaptive and self.run_len < 2:
                 res, minJ, why, err = self._doubled_start(t, h, res, observers)
             if why is None and (err is None or err <= 1.0):
                 return res, minJ, h, cut, err, rejected
@@ -295,8 +315,13 @@ class TimeStepper:
             t, step = t + h, step + 1
             self.dt_prev2, self.dt_prev = (self._half, self._half) if self._half else \
                 (self.dt_prev, h)
+            self.run_len = 2 if self._half else self.run_len + 1
             self._half = None
             dt = self.dt_next = self._grow(dt, h, res, cut, err)
+            if any(abs(t - r) < 1e-9 for r in self.restarts):  # boundary data jump here
+                self.run_len = 0
+                if self.adaptive:
+                    dt = self.dt_next = min(dt, ts.dt_initial)
             rec = StepRecord(step=step, t=t, dt=h, newton=res.iterations,
                              linear=res.linear_iterations, cutbacks=cut,
                              wall=_time.perf_counter() - wall0, assemble=res.assemble_time,

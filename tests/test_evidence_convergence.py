@@ -44,7 +44,8 @@ def synthetic(tmp_path, request):
     p, q = request.param
     st = cv.Study("scene", tuple(cv.Case("G1", k, "bdf2", 0.5) for k in range(3)),
                   tuple(cv.Case("G1", 0, "bdf2", dt) for dt in (0.5, 0.25, 0.125)),
-                  (cv.Case("P", 0, "be", 0.5),), stress_times=(25.0,))
+                  (cv.Case("P", 0, "be", 0.5),), stress_times=(25.0,), time_ratio=2.0,
+                  formal_time=2.0)
     out = tmp_path / "scene"
 
     def curve(level, dt):
@@ -103,3 +104,4 @@ def test_convergence_quick_runs(tmp_path):
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     text = (tmp_path / "accuracy.md").read_text()
     assert "### Error of each configuration" in text and "tol_T 0.3 K" in text
+    assert "### Do the space and time errors add?" in text

@@ -33,6 +33,7 @@ class Analysis:
     time: cv.Ladder
     ref: cv.Reference
     rows: list  # one dict per case
+    alt: cv.Ladder | None = None  # the levels at the other time setting
 
 
 def _info(run_dir: Path) -> dict:
@@ -51,14 +52,18 @@ def _info(run_dir: Path) -> dict:
 def analyse(study: cv.Study, base: Path) -> Analysis:
     """Ladders, reference and case errors of a study whose runs are in ``base/<scene>``."""
     out = Path(base) / study.scene
-    space = cv.ladder([out / c.name for c in study.space], study.stress_times)
-    tim = cv.ladder([out / c.name for c in study.time], study.stress_times, space.t)
-    ref = cv.reference(space, tim, study.formal_space, study.formal_time)
+    grid = study.grid
+    space = cv.ladder([out / c.name for c in study.space], study.stress_times, grid)
+    tim = cv.ladder([out / c.name for c in study.time], study.stress_times, grid,
+                    study.time_ratio)
+    alt = cv.ladder([out / c.name for c in study.alt_space], study.stress_times, grid) \
+        if len(study.alt_space) >= 2 else None
+    ref = cv.reference(study, space, tim)
     rows = []
     for case in study.cases:
         d = out / case.name
         rows.append(dict(case=case, **_info(d), **cv.case_error(d, ref)))
-    return Analysis(study, out, space, tim, ref, rows)
+    return Analysis(study, out, space, tim, ref, rows, alt)
 
 
 def write_reference(a: Analysis, folder: Path) -> list[Path]:
@@ -105,6 +110,10 @@ def _stress_table(a: Analysis) -> str:
                   "its error"], rows)
 
 
+def _ladder_names(cases) -> str:
+    return ", ".join(_case_label(c) for c in cases)
+
+
 def _case_label(case: cv.Case) -> str:
     if case.config:
         return f"`{case.config}`"
@@ -128,20 +137,29 @@ def _case_rows(a: Analysis) -> list:
 def _scene_section(a: Analysis) -> list[str]:
     st, r = a.study, a.ref
     out = [f"## Scene `{st.scene}`", ""]
-    out += [f"Runs: `{a.base}/`.  Space ladder: {', '.join(a.space.names)} "
-            f"(fixed-step BDF2, Δt = {st.space[0].dt:g} s); time ladder: "
-            f"{', '.join(a.time.names)}.  Probe differences at the {len(r.t)} output "
-            f"times of the coarsest rungs (every {r.t[1] - r.t[0]:g} s).", ""]
+    out += [f"Runs: `{a.base}/`.  Space ladder: {_ladder_names(st.space)}; time ladder "
+            f"(on level {st.space[0].level}): {_ladder_names(st.time)}.  Curves compared "
+            f"at {len(r.t)} times, every {st.grid_dt:g} s (adaptive runs interpolated "
+            "monotonically within each load stage).", ""]
     out += ["### Space", "", _ladder_table(a.space, "levels"), "",
-            "### Time", "", _ladder_table(a.time, "Δt"), ""]
+            "### Time", "", _ladder_table(a.time, "time setting"), ""]
+    if a.alt is not None:
+        out += ["### Do the space and time errors add?", "",
+                f"The same levels at another time setting ({_ladder_names(st.alt_space)}): "
+                "if the errors add, the spatial differences do not depend on the time "
+                "setting.", "", _ladder_table(a.alt, "levels"), ""]
     if r.stress:
         out += ["### Stress measures", "", _stress_table(a), ""]
     rows = [[k, fmt(ps, 2), fmt(pt, 2), cs, ct, e] for k, ps, pt, cs, ct, e in
             zip(r.labels, r.p_space, r.p_time, r.space_correction, r.time_correction, r.error)]
     out += ["### Reference", "",
-            "Finest space rung + space extrapolation + time correction (order used in "
-            "each; the largest correction over time; the error estimate of the reference is "
-            "the spread between the observed and the formal order).  Stored in "
+            "Finest level + its Richardson correction in space + the time error of the "
+            "space ladder's time setting (the time ladder's extrapolated limit minus the "
+            "base level's run).  Orders used (observed; the formal one, 2 in space and 2/3 "
+            "per tolerance decade for BDF2 with error control, where the observed one is "
+            "not usable); the largest corrections over time; the error estimate of the "
+            "reference is the spread between extrapolating with the observed and with the "
+            "formal order.  Stored in "
             f"`docs/reference/{st.scene}_probes.csv` and `{st.scene}_stress.csv`.", "",
             table(["probe", "order space", "order time", "space corr. K", "time corr. K",
                    "reference error K"], rows), ""]

@@ -104,51 +104,71 @@ class Case:
 
 @dataclass(frozen=True)
 class Study:
-    """The ladders and configurations of one scene."""
+    """The ladders and configurations of one scene.
+
+    ``space``: nested levels (refinement ratio 2), coarse to fine, one time setting.
+    ``time``: on the level of ``space[0]``, the time setting refined by ``time_ratio``
+    per rung (error tolerances divided by 10, or Δt halved).  ``alt_space``: the same
+    levels at another time setting, to check that space and time errors add.
+    Curves are compared on the grid ``grid_dt`` (s)."""
     scene: str  # configs/<scene>.yaml
-    space: tuple  # Cases, coarse to fine, same time scheme
-    time: tuple  # Cases, coarse to fine Δt, same mesh
+    space: tuple
+    time: tuple
     configs: tuple = ()  # further Cases whose error is reported
+    alt_space: tuple = ()
     stress_times: tuple = (12.5, 25.0)
-    mechanics: bool = True
-    formal_space: float = 2.0
-    formal_time: float = 2.0
+    time_ratio: float = 10.0
+    grid_dt: float = 0.5
+    formal_space: float = 2.0  # Q1
+    formal_time: float = 2.0 / 3.0  # BDF2 with local error control: tol^(p/(p+1))
 
     @property
     def cases(self) -> list[Case]:
         """Every case, each once, ladders first."""
         seen, out = set(), []
-        for c in (*self.space, *self.time, *self.configs):
+        for c in (*self.space, *self.time, *self.alt_space, *self.configs):
             if c.name not in seen:
                 seen.add(c.name)
                 out.append(c)
         return out
 
-
-def _study(scene: str, mechanics: bool, t_end: float = 50.0, levels=(0, 1, 2),
-           dts=(0.5, 0.25, 0.125, 0.0625), extra=(), base: str = "G1") -> Study:
-    space = tuple(Case(base, k, "bdf2", dts[0], t_end=t_end) for k in levels)
-    times = tuple(Case(base, levels[0], "bdf2", dt, t_end=t_end) for dt in dts)
-    return Study(scene, space, times, tuple(extra), mechanics=mechanics,
-                 stress_times=(12.5, 25.0) if t_end >= 25.0 else (t_end,))
+    @property
+    def grid(self) -> np.ndarray:
+        """The common output times of the comparison."""
+        t_end = self.space[0].t_end
+        return np.linspace(0.0, t_end, int(round(t_end / self.grid_dt)) + 1)
 
 
 def _configs(scene: str) -> tuple:
     accurate = ROOT / "configs" / "accurate" / f"{scene}.yaml"
     return (Case("P", 0, "be", 0.5),  # the paper's setting
+            Case("P", 0, "bdf2", tol_T=0.1),
             Case("G1", 1, "be", 0.5),
             Case("G1", 1, "bdf2", tol_T=0.1), Case("G1", 1, "bdf2", tol_T=0.03),
             *((Case("config", config=str(accurate.relative_to(ROOT))),)
               if accurate.is_file() else ()))
 
 
-#: The studies of ``scripts/convergence.py``; ``smoke`` is its ``--quick`` (3 s, tiny).
+def _tols(level, tols, base="G1", t_end=50.0):
+    return tuple(Case(base, level, "bdf2", tol_T=tol, t_end=t_end) for tol in tols)
+
+
+#: The studies of ``scripts/convergence.py``; ``smoke`` is its ``--quick`` (2 s, tiny).
 STUDIES = {
-    "full": _study("full", True, extra=_configs("full")),
-    "rigid_conductor": _study("rigid_conductor", False,
-                              extra=_configs("rigid_conductor")),
-    "smoke": _study("full", True, t_end=2.0, levels=(0, 1, 2), dts=(1.0, 0.5, 0.25),
-                    extra=(Case("T", 1, "bdf2", tol_T=0.3, t_end=2.0),), base="T"),
+    # the coupled scene: levels at fixed Δt = 0.5 s (the finest level is the cost limit)
+    "full": Study("full", tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2)),
+                  _tols(0, (0.1, 0.01, 0.001)), _configs("full"),
+                  alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,))),
+    # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
+    "rigid_conductor": Study("rigid_conductor",
+                             tuple(Case("G1", k, "bdf2", tol_T=0.01) for k in (0, 1, 2)),
+                             _tols(0, (0.1, 0.01, 0.001)), _configs("rigid_conductor"),
+                             alt_space=tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2))),
+    "smoke": Study("full", tuple(Case("T", k, "bdf2", 0.5, t_end=2.0) for k in (0, 1, 2)),
+                   _tols(0, (0.3, 0.1, 0.03), "T", 2.0),
+                   (Case("T", 1, "bdf2", tol_T=0.3, t_end=2.0),),
+                   alt_space=_tols(0, (0.1,), "T", 2.0) + _tols(1, (0.1,), "T", 2.0),
+                   stress_times=(2.0,)),
 }
 
 
@@ -242,8 +262,8 @@ def stress_values(run: RunDirectory, times) -> dict:
 @dataclass
 class Ladder:
     """Differences along a ladder of runs at common times: per probe, max over time of
-    |c_{k+1} − c_k| (K) and the observed orders log2 of their ratios; the same for the
-    stress measures (relative)."""
+    |c_{k+1} − c_k| (K) and the observed orders (log base ``ratio`` of their ratios); the
+    same for the stress measures."""
     names: list
     t: np.ndarray
     curves: list  # values[time, probe] per rung
@@ -251,31 +271,31 @@ class Ladder:
     diffs: np.ndarray  # [rung pair, probe]
     orders: np.ndarray  # [rung triple, probe]
     stress: list  # {(key, t): value} per rung
+    ratio: float = 2.0
     stress_orders: dict = field(default_factory=dict)  # (key, t) -> [orders]
 
 
-def _orders(d: np.ndarray) -> np.ndarray:
+def _orders(d: np.ndarray, ratio: float) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.log2(d[:-1] / d[1:])
+        return np.log(d[:-1] / d[1:]) / np.log(ratio)
 
 
-def ladder(dirs: list[Path], stress_times, t: np.ndarray | None = None) -> Ladder:
-    """The :class:`Ladder` of run directories, coarse to fine, at the times ``t`` (default:
-    the coarsest run's output times), with the stress measures at ``stress_times``."""
+def ladder(dirs: list[Path], stress_times, t: np.ndarray, ratio: float = 2.0) -> Ladder:
+    """The :class:`Ladder` of run directories, coarse to fine, refined by ``ratio`` per
+    rung, at the times ``t``, with the stress measures at ``stress_times``."""
     runs = [RunDirectory(d) for d in dirs]
     probes = [r.probes() for r in runs]
-    t = probes[0].t if t is None else t
     curves = [interp_curves(p, t) for p in probes]
     diffs = np.array([np.nanmax(np.abs(b - a), axis=0) for a, b in zip(curves, curves[1:])])
+    n = len(probes[0].labels)
     stress = [stress_values(r, stress_times) for r in runs]
     s_orders = {}
     for key in (stress[0] if stress else {}):
-        v = [s.get(key, np.nan) for s in stress]
-        d = np.abs(np.diff(v))
-        s_orders[key] = list(_orders(d)) if len(d) > 1 else []
-    return Ladder([d.name for d in dirs], t, curves, probes[0].labels, diffs,
-                  _orders(diffs) if len(diffs) > 1 else np.zeros((0, len(probes[0].labels))),
-                  stress, s_orders)
+        d = np.abs(np.diff([s.get(key, np.nan) for s in stress]))
+        s_orders[key] = list(_orders(d, ratio)) if len(d) > 1 else []
+    return Ladder([d.name for d in dirs], t, curves, probes[0].labels,
+                  diffs.reshape(-1, n), _orders(diffs, ratio) if len(diffs) > 1
+                  else np.zeros((0, n)), stress, ratio, s_orders)
 
 
 def extrapolate(fine, coarse, p: float, ratio: float = 2.0):
@@ -285,8 +305,8 @@ def extrapolate(fine, coarse, p: float, ratio: float = 2.0):
 
 def _usable(p: float, formal: float) -> float:
     """The order used to extrapolate: the observed one, unless it is not a number or
-    outside [0.5, 2 formal] (then the formal order, and the report shows both)."""
-    return p if np.isfinite(p) and 0.5 <= p <= 2 * formal else formal
+    outside [formal/4, 4 formal] (then the formal order; the report shows both)."""
+    return p if np.isfinite(p) and formal / 4 <= p <= 4 * formal else formal
 
 
 @dataclass
@@ -306,61 +326,54 @@ class Reference:
     stress_p: dict
 
 
-def _correction(lad: Ladder, formal: float):
-    """Richardson correction of the finest rung (curves) with the last observed orders,
-    and its spread against the formal order."""
-    p_obs = lad.orders[-1] if len(lad.orders) else np.full(len(lad.labels), formal)
-    p = np.array([_usable(x, formal) for x in p_obs])
-    fine, coarse = lad.curves[-1], lad.curves[-2]
-    corr = extrapolate(fine, coarse, p) - fine
-    spread = np.abs(corr - (extrapolate(fine, coarse, formal) - fine))
+def _correction(fine, coarse, p_obs, ratio: float, formal: float):
+    """(Richardson correction of ``fine``, its spread against the formal order, the
+    order used)."""
+    p = np.vectorize(lambda x: _usable(x, formal))(np.asarray(p_obs, dtype=float))
+    corr = extrapolate(fine, coarse, p, ratio) - fine
+    spread = np.abs(corr - (extrapolate(fine, coarse, formal, ratio) - fine))
     return corr, spread, p
 
 
-def _stress_reference(space: Ladder, tim: Ladder, formal_s: float, formal_t: float):
-    values, errors, orders = {}, {}, {}
-    for key in space.stress[-1]:
-        v = [s.get(key, np.nan) for s in space.stress]
-        w = [s.get(key, np.nan) for s in tim.stress]
-        ps = _usable(space.stress_orders.get(key, [np.nan])[-1] if space.stress_orders.get(key)
-                     else np.nan, formal_s)
-        pt = _usable(tim.stress_orders.get(key, [np.nan])[-1] if tim.stress_orders.get(key)
-                     else np.nan, formal_t)
-        cs = extrapolate(v[-1], v[-2], ps) - v[-1]
-        ct = (w[-1] - w[0]) + (extrapolate(w[-1], w[-2], pt) - w[-1]) if len(w) > 1 else 0.0
-        values[key] = v[-1] + cs + ct
-        spread = abs(cs - (extrapolate(v[-1], v[-2], formal_s) - v[-1]))
-        spread += abs((extrapolate(w[-1], w[-2], pt) - w[-1])
-                      - (extrapolate(w[-1], w[-2], formal_t) - w[-1])) if len(w) > 1 else 0.0
-        errors[key] = spread / abs(values[key]) if values[key] else math.nan
-        orders[key] = (ps, pt)
-    return values, errors, orders
+def _last_orders(lad: Ladder, formal: float, key=None):
+    if key is not None:
+        o = lad.stress_orders.get(key) or []
+        return o[-1] if o else formal
+    return lad.orders[-1] if len(lad.orders) else np.full(len(lad.labels), formal)
 
 
-def reference(space: Ladder, tim: Ladder, formal_space: float = 2.0,
-              formal_time: float = 2.0) -> Reference:
+def _combine(space_vals, time_vals, ps, pt, rs, rt, fs, ft):
+    """Finest level + space correction + (time-converged base level − base level)."""
+    cs, es, ps = _correction(space_vals[-1], space_vals[-2], ps, rs, fs)
+    ctf, et, pt = _correction(time_vals[-1], time_vals[-2], pt, rt, ft)
+    ct = time_vals[-1] + ctf - space_vals[0]
+    return space_vals[-1] + cs + ct, cs, ct, es + et, ps, pt
+
+
+def reference(study: Study, space: Ladder, tim: Ladder) -> Reference:
     """The reference of a study from its space and time ladders (same output times).
 
-    Parameters
-    ----------
-    space
-        Nested mesh levels at one fixed Δt, coarse to fine.
-    tim
-        Δt halved along the ladder, coarse to fine, on one mesh; its coarsest Δt is the
-        space ladder's.
-    formal_space, formal_time
-        The formal orders (for the error estimate of the reference).
+    The time ladder runs on the space ladder's coarsest level: the time error of that
+    level's run is the time ladder's extrapolated limit minus it, and it is taken to be
+    the time error of every level (errors that add; ``alt_space`` checks it).
 
     Returns
     -------
     Reference
     """
-    cs, es, ps = _correction(space, formal_space)
-    ct_fine, et, pt = _correction(tim, formal_time)
-    ct = (tim.curves[-1] - tim.curves[0]) + ct_fine  # time error of the space ladder's Δt
-    curves = space.curves[-1] + cs + ct
-    sv, se, sp = _stress_reference(space, tim, formal_space, formal_time)
-    return Reference(space.t, space.labels, curves, np.nanmax(es, axis=0) + np.nanmax(et, axis=0),
+    fs, ft, rs, rt = study.formal_space, study.formal_time, space.ratio, tim.ratio
+    curves, cs, ct, err, ps, pt = _combine(
+        space.curves, tim.curves, _last_orders(space, fs), _last_orders(tim, ft),
+        rs, rt, fs, ft)
+    sv, se, sp = {}, {}, {}
+    for key in space.stress[-1]:
+        v = np.array([x.get(key, np.nan) for x in space.stress])
+        w = np.array([x.get(key, np.nan) for x in tim.stress])
+        val, _, _, e, a, b = _combine(v, w, _last_orders(space, fs, key),
+                                      _last_orders(tim, ft, key), rs, rt, fs, ft)
+        sv[key], sp[key] = float(val), (float(a), float(b))
+        se[key] = float(e / abs(val)) if val else math.nan
+    return Reference(space.t, space.labels, curves, np.nanmax(err, axis=0),
                      np.nanmax(np.abs(cs), axis=0), np.nanmax(np.abs(ct), axis=0), ps, pt,
                      sv, se, sp)
 
