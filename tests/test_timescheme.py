@@ -267,3 +267,47 @@ def test_an_adaptive_run_on_the_erfc_case_meets_its_tolerance(erfc_tight, scheme
     n = len(rec.records)
     fixed, _ = _erfc_run(scheme=scheme, dt_max=1.0 / n, dt_initial=1.0 / n)
     assert (_max_error(fixed, erfc_tight) / tol).max() > 3 * ERFC_BOUND[scheme]
+
+
+# ------------------------------------------------- restart at the jump of the patch data
+def _jump_run(tol, restart=True):
+    """Rigid conductor on the coarse mesh with the patch temperature stepped down at
+    t_press = 1 s; BDF2 under error control to 2 s: (free ϑ at JUMP_TIMES, StepRecorder)."""
+    cfg = coarse(load_config(CONFIGS / "rigid_conductor.yaml"), t_end=2.0)
+    cfg = replace(cfg, indenter=replace(cfg.indenter, t_press=1.0, t_release=2.0))
+    cfg = _time(cfg, scheme="bdf2", restart_at_jumps=restart, tol_T=tol, dt_initial=0.01,
+                dt_min=1e-12)
+    problem = build_problem(cfg)
+    newton, stepper = build_solvers(problem, cfg)
+    stepper.breakpoints = sorted(set(stepper.breakpoints) | set(JUMP_TIMES))
+    free = problem.state_blocks(free_only=True)["T"]
+    states = {}
+
+    class Grab(Observer):
+        def on_step(self, rec):
+            for t in JUMP_TIMES:
+                if abs(rec.t - t) < 1e-9:
+                    states[t] = problem.w.x.array[free].copy()
+
+    rec = StepRecorder()
+    stepper.run(0.0, cfg.time.dt_initial, observers=[Grab(), rec])
+    newton.destroy()
+    return np.array([states[t] for t in JUMP_TIMES]), rec
+
+
+JUMP_TIMES = (1.02, 1.05, 1.1, 1.25, 1.5, 2.0)
+
+
+def test_the_history_restarts_at_the_jump_of_the_patch_temperature():
+    """After t_press the first step is backward Euler (no difference across the jump),
+    no longer than dt_initial, checked; the error after the jump stays within 3.5 tol_T
+    (measured 2.7) of a run at 1/500 of the tolerance."""
+    ref, _ = _jump_run(1e-4)
+    states, rec = _jump_run(0.05)
+    after = next(r for r in rec.records if r.t > 1.0 + 1e-9)
+    before = [r for r in rec.records if r.t <= 1.0 + 1e-9][-1]
+    assert after.order == 1 and after.error is not None and after.error <= 1.0
+    assert after.dt <= 0.01 and after.dt < before.dt / 10
+    assert _max_error(states, ref).max() <= 3.5 * 0.05
+    _, kept = _jump_run(0.05, restart=False)  # the switch: BDF2 straight through the jump
+    assert next(r for r in kept.records if r.t > 1.0 + 1e-9).order == 2

@@ -46,7 +46,8 @@ def _info(run_dir: Path) -> dict:
     return dict(status=s.get("status"), dofs=s.get("dofs"), wall=s.get("wall_time_s"),
                 steps=steps.get("steps"), rejects=steps.get("error_rejects"),
                 newton=steps.get("newton"), rss=s.get("peak_rss_mb_per_rank"),
-                ranks=s.get("ranks"), est=max(tmax.values()) if tmax else None)
+                ranks=s.get("ranks"), est=max(tmax.values()) if tmax else None,
+                rev=s.get("git_revision"))
 
 
 def analyse(study: cv.Study, base: Path) -> Analysis:
@@ -127,8 +128,8 @@ def _case_rows(a: Analysis) -> list:
         ok = (r["probe_max"] is not None and r["probe_max"] <= TARGET_K
               and (r["stress_max"] is None or r["stress_max"] <= TARGET_REL))
         per = r["probe"] if r["probe"] is not None else [None] * len(a.ref.labels)
-        rows.append([_case_label(r["case"]), r.get("dofs"), r.get("steps"), r.get("wall"),
-                     r.get("rss"), *per,
+        rows.append([_case_label(r["case"]), r.get("rev"), r.get("ranks"), r.get("dofs"),
+                     r.get("steps"), r.get("wall"), r.get("rss"), *per,
                      None if r["stress_max"] is None else f"{100 * r['stress_max']:.2g} %",
                      r.get("est"), "yes" if ok else "no"])
     return rows
@@ -163,7 +164,7 @@ def _scene_section(a: Analysis) -> list[str]:
             f"`docs/reference/{st.scene}_probes.csv` and `{st.scene}_stress.csv`.", "",
             table(["probe", "order space", "order time", "space corr. K", "time corr. K",
                    "reference error K"], rows), ""]
-    head = ["case", "dofs", "steps", "wall s", "peak MB/rank",
+    head = ["case", "code", "ranks", "dofs", "steps", "wall s", "peak MB/rank",
             *[f"{k} K" for k in r.labels], "stress err", "time-error estimate K",
             f"≤ {TARGET_K:g} K and {100 * TARGET_REL:g} %"]
     out += ["### Error of each configuration", "",

@@ -142,9 +142,7 @@ class Study:
 def _configs(scene: str) -> tuple:
     accurate = ROOT / "configs" / "accurate" / f"{scene}.yaml"
     return (Case("P", 0, "be", 0.5),  # the paper's setting
-            Case("P", 0, "bdf2", tol_T=0.1),
-            Case("G1", 1, "be", 0.5),
-            Case("G1", 1, "bdf2", tol_T=0.1), Case("G1", 1, "bdf2", tol_T=0.03),
+            Case("G1", 1, "be", 0.5), Case("G1", 1, "bdf2", tol_T=0.1),
             *((Case("config", config=str(accurate.relative_to(ROOT))),)
               if accurate.is_file() else ()))
 

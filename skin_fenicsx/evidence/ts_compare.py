@@ -546,10 +546,15 @@ def decision(runs) -> str:
                 "scheme: TS BDF2 measured worse at matched tolerances (larger probe error at "
                 "most tolerances, or more than 1.5 times the wall time).")
     else:
-        head = ("Decision: PETSc TS (TSBDF order 2 with TSAdapt basic) is the "
-                "second-order engine the project takes: at matched tolerances it measured "
-                "no worse than our BDF2 (probe error no larger at most tolerances, wall "
-                "time at most 1.5 times).")
+        head = ("Decision: at matched tolerances PETSc TS (TSBDF order 2 with TSAdapt "
+                "basic) measured no worse than our BDF2 stepper (probe error no larger at "
+                "most tolerances, wall time at most 1.5 times), and no better either.  The "
+                "project keeps its own stepper for the coupled scenes because of what TS "
+                "would need there (below): a run resumed from a checkpoint must continue "
+                "the multistep history exactly, the per-field Newton test and the kept "
+                "fieldsplit factors must stay, and the F-bar option has no rate form.  "
+                "This comparison stays in the test suite (tests/test_ts_compare.py), so TS "
+                "remains a checked alternative.")
     return head + where + _restart_text(runs) + "\n\n" + _CONDITIONS
 
 
