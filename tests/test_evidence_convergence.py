@@ -97,6 +97,7 @@ def test_adaptive_curves_are_interpolated_within_each_load_stage():
     assert np.allclose(got[:, 0], [0.5, 24.5, 25.0, 24.5, 10.0])
 
 
+@pytest.mark.serial  # the script starts mpirun itself
 def test_convergence_quick_runs(tmp_path):
     r = subprocess.run([sys.executable, str(ROOT / "scripts" / "convergence.py"), "--quick",
                         "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,

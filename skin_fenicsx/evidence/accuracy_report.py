@@ -111,6 +111,17 @@ def _stress_table(a: Analysis) -> str:
                   "its error"], rows)
 
 
+def _additivity_line(a: Analysis) -> str:
+    """How much the spatial difference of the first two levels depends on the time
+    setting (K, per probe): the measured failure of the errors to add."""
+    n = min(len(a.alt.curves), len(a.space.curves)) - 1
+    d = (a.space.curves[n] - a.space.curves[0]) - (a.alt.curves[n] - a.alt.curves[0])
+    dev = np.nanmax(np.abs(d), axis=0)
+    return ("Max over time of |(level " + f"{n} − level 0) of the ladder − (level {n} − level "
+            "0) at the other time setting|: " + ", ".join(f"{k} {fmt(v)} K" for k, v in
+                                                          zip(a.ref.labels, dev)) + ".")
+
+
 def _ladder_names(cases) -> str:
     return ", ".join(_case_label(c) for c in cases)
 
@@ -119,7 +130,24 @@ def _case_label(case: cv.Case) -> str:
     if case.config:
         return f"`{case.config}`"
     step = f"tol_T {case.tol_T:g} K" if case.tol_T is not None else f"Δt {case.dt:g} s"
-    return f"{case.mesh} level {case.level}, {case.scheme.upper()}, {step}"
+    return f"{case.mesh} level {case.level}, {case.scheme.upper()}, {step}" + \
+        (", lumped capacity" if case.lumped else "")
+
+
+def _mesh_lines(analyses) -> list[str]:
+    """The base meshes the studies use: cells across the patch (grading), outside it
+    (growth), through each layer."""
+    used = sorted({c.mesh for a in analyses for c in a.study.cases if c.mesh in cv.BASES})
+    out = ["Base meshes (hexahedra; level k multiplies every count by 2^k): cells across "
+           "the patch (ratio of consecutive cells towards its edge) / outside it (growth "
+           "away from it), cells through stratum corneum / viable epidermis / dermis / fat:",
+           ""]
+    for m in used:
+        b = cv.BASES[m]
+        out.append(f"- {m}: {b['patch_cells']} ({b.get('patch_progression', 1.0):g}) / "
+                   f"{b['outer_cells']} ({b['outer_progression']:.4g}), "
+                   f"{'/'.join(map(str, b['layers']))}")
+    return out + [""]
 
 
 def _case_rows(a: Analysis) -> list:
@@ -148,7 +176,8 @@ def _scene_section(a: Analysis) -> list[str]:
         out += ["### Do the space and time errors add?", "",
                 f"The same levels at another time setting ({_ladder_names(st.alt_space)}): "
                 "if the errors add, the spatial differences do not depend on the time "
-                "setting.", "", _ladder_table(a.alt, "levels"), ""]
+                "setting.", "", _ladder_table(a.alt, "levels"), "",
+                _additivity_line(a), ""]
     if r.stress:
         out += ["### Stress measures", "", _stress_table(a), ""]
     rows = [[k, fmt(ps, 2), fmt(pt, 2), cs, ct, e] for k, ps, pt, cs, ct, e in
@@ -184,6 +213,7 @@ def render(analyses: list[Analysis], command: str, ranks: int) -> str:
            f"{revision()}.  Software: {stack_line()}.  Machine: {os.cpu_count()} cores; "
            f"load when the report was written {load[0]:.1f} (wall times of runs made while "
            "other jobs shared the cores are longer than on an idle machine).", ""]
+    out += _mesh_lines(analyses)
     for a in analyses:
         out += _scene_section(a)
     out += ["![convergence](accuracy.png)", "", END]

@@ -52,7 +52,21 @@ log = logs.get_logger("bench")
 
 #: Base meshes of the ladders: the benchmark's levels and a tiny one for smoke runs.
 BASES = {**MESHES, "T": dict(patch_cells=1, outer_cells=2, outer_progression=1.0,
-                             layers=(1, 1, 1, 1))}
+                             layers=(1, 1, 1, 1)),
+         # G1 with the cells through the layers doubled, and with those in plane doubled
+         # (nested with G1's level 1): which direction carries the spatial error
+         "Gz": dict(patch_cells=2, outer_cells=7, outer_progression=1.3, layers=(2, 4, 10, 12)),
+         "Gx": dict(patch_cells=4, outer_cells=14, outer_progression=1.3 ** 0.5,
+                    layers=(1, 2, 5, 6)),
+         # candidates of the accurate configs: in plane finer, graded towards the punch edge
+         "A1": dict(patch_cells=4, patch_progression=0.7, outer_cells=10, outer_progression=1.3,
+                    layers=(1, 2, 5, 6)),
+         "A2": dict(patch_cells=8, patch_progression=0.7, outer_cells=14, outer_progression=1.25,
+                    layers=(1, 2, 6, 8)),
+         "A3": dict(patch_cells=8, patch_progression=0.5, outer_cells=16, outer_progression=1.2,
+                    layers=(2, 4, 8, 10)),
+         "A4": dict(patch_cells=8, outer_cells=14, outer_progression=1.25, layers=(1, 2, 6, 8)),
+         "A5": dict(patch_cells=6, outer_cells=12, outer_progression=1.25, layers=(1, 2, 5, 6))}
 
 #: The stress measures: snapshot key -> short name.
 STRESS_KEYS = {"punch_force_N": "punch force",
@@ -71,15 +85,17 @@ class Case:
     tol_T: float | None = None
     t_end: float = 50.0
     config: str | None = None  # another YAML file instead of the scene's (shipped configs)
+    lumped: bool = False  # physics.lumped_capacity
 
     @property
     def name(self) -> str:
         """The folder name of the case."""
         if self.config:
-            return Path(self.config).stem
+            return f"accurate_{Path(self.config).stem}"
         step = f"tol{self.tol_T:g}" if self.tol_T is not None else f"dt{self.dt:g}"
         end = "" if self.t_end == 50.0 else f"_to{self.t_end:g}"
-        return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}"
+        return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}" + \
+            ("_lumped" if self.lumped else "")
 
     def overrides(self, stress_times) -> list[str]:
         """The ``--set`` arguments of the case."""
@@ -99,6 +115,7 @@ class Case:
         else:
             out += [f"time.dt_max={self.dt:g}", f"time.dt_initial={self.dt:g}"]
         times = [t for t in stress_times if t <= self.t_end] or [self.t_end]
+        out += ["physics.lumped_capacity=true"] if self.lumped else []
         return out + ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
 
 
@@ -139,10 +156,18 @@ class Study:
         return np.linspace(0.0, t_end, int(round(t_end / self.grid_dt)) + 1)
 
 
-def _configs(scene: str) -> tuple:
+def _configs(scene: str, search: bool = True) -> tuple:
+    """The paper's setting, backward Euler and BDF2 on level 1, the shipped accurate config;
+    with ``search``, the runs that chose it (which direction carries the spatial error,
+    and the graded candidates)."""
     accurate = ROOT / "configs" / "accurate" / f"{scene}.yaml"
+    found = (Case("Gz", 0, "bdf2", tol_T=0.01), Case("Gx", 0, "bdf2", tol_T=0.01),
+             *(Case(m, 0, "bdf2", tol_T=0.02) for m in ("A1", "A2", "A3")),
+             Case("G1", 0, "bdf2", tol_T=0.01, lumped=True),
+             *(Case(m, 0, "bdf2", tol_T=0.02, lumped=True) for m in ("A2", "A3", "A4", "A5")))
     return (Case("P", 0, "be", 0.5),  # the paper's setting
-            Case("G1", 1, "be", 0.5), Case("G1", 1, "bdf2", tol_T=0.1),
+            Case("G1", 1, "be", 0.5),
+            *((Case("G1", 1, "bdf2", tol_T=0.1),) + found if search else ()),
             *((Case("config", config=str(accurate.relative_to(ROOT))),)
               if accurate.is_file() else ()))
 
@@ -155,7 +180,7 @@ def _tols(level, tols, base="G1", t_end=50.0):
 STUDIES = {
     # the coupled scene: levels at fixed Δt = 0.5 s (the finest level is the cost limit)
     "full": Study("full", tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2)),
-                  _tols(0, (0.1, 0.01, 0.001)), _configs("full"),
+                  _tols(0, (0.1, 0.01, 0.001)), _configs("full", search=False),
                   alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,))),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
     "rigid_conductor": Study("rigid_conductor",
@@ -281,6 +306,7 @@ def _orders(d: np.ndarray, ratio: float) -> np.ndarray:
 def ladder(dirs: list[Path], stress_times, t: np.ndarray, ratio: float = 2.0) -> Ladder:
     """The :class:`Ladder` of run directories, coarse to fine, refined by ``ratio`` per
     rung, at the times ``t``, with the stress measures at ``stress_times``."""
+    dirs = [Path(d) for d in dirs]
     runs = [RunDirectory(d) for d in dirs]
     probes = [r.probes() for r in runs]
     curves = [interp_curves(p, t) for p in probes]
@@ -325,11 +351,17 @@ class Reference:
 
 
 def _correction(fine, coarse, p_obs, ratio: float, formal: float):
-    """(Richardson correction of ``fine``, its spread against the formal order, the
-    order used)."""
-    p = np.vectorize(lambda x: _usable(x, formal))(np.asarray(p_obs, dtype=float))
+    """(Richardson correction of ``fine``, its error estimate, the order used).
+
+    The error estimate is the spread between extrapolating with the observed and with the
+    formal order; where the observed order is not usable (the rungs do not converge
+    monotonically at a plausible rate), it is the whole last difference |fine − coarse|."""
+    p_obs = np.asarray(p_obs, dtype=float)
+    p = np.vectorize(lambda x: _usable(x, formal))(p_obs)
     corr = extrapolate(fine, coarse, p, ratio) - fine
     spread = np.abs(corr - (extrapolate(fine, coarse, formal, ratio) - fine))
+    usable = np.isfinite(p_obs) & (p_obs >= formal / 4) & (p_obs <= 4 * formal)
+    spread = np.where(usable, spread, np.abs(np.asarray(fine) - np.asarray(coarse)))
     return corr, spread, p
 
 

@@ -524,12 +524,9 @@ def _restart_text(runs) -> str:
         return ""
     errs = ", ".join(f"{fmt(a.error)} K" for a, _ in pairs)
     ratio = _ratios(pairs)["error"]
-    why = ("most of the difference is the multistep history across the jump, not the "
-           "formula or its error estimate" if ratio >= 0.5 else
-           "TS BDF2 stays the more accurate at the same tolerance")
-    return (f" Restarted at t_press (a new stepper from the state there), our BDF2's probe "
-            f"error is {errs} at the same tolerances, TS BDF2's a median {fmt(ratio)} times "
-            f"that: {why}.")
+    return (f" Our stepper drops its history at t_press (`time.restart_at_jumps`); a second "
+            f"stepper started from the state there gives {errs} at the same tolerances, "
+            f"and TS BDF2's probe error is a median {fmt(ratio)} times that.")
 
 
 def decision(runs) -> str:

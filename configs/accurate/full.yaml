@@ -1,0 +1,35 @@
+# The full model (configs/full.yaml) at the accuracy measured in docs/accuracy.md: the hot
+# rigid flat indenter presses 3 mm into the four-layer quarter block over 25 s at 90 °C,
+# then retracts over 25 s at 37 °C.  Every physics term is on.  Temperatures in °C.
+#
+# Chosen by scripts/convergence.py on the rigid conductor and checked on this scene
+# (docs/accuracy.md): time error controlled (BDF2, tol_T 0.02 K, tol_u 2e-5 mm; the
+# history restarts at the jump at 25 s), in-plane cells finer (they carry the spatial
+# error of the probe curves), lumped capacity (no instantaneous jump of the nodes next to
+# the patch when its temperature steps).  Its measured errors and wall time are in
+# docs/accuracy.md.
+name: full_accurate
+layers:
+  - {name: stratum_corneum, cells: 1}
+  - {name: viable_epidermis, cells: 2}
+  - {name: dermis, cells: 6}
+  - {name: subcutaneous_fat, cells: 8}
+mesh:
+  cell_type: hexahedron
+  patch_cells: 8
+  outer_cells: 14
+  outer_progression: 1.25
+indenter: {half_width: 1.0, depth: 3.0, t_press: 25.0, t_release: 50.0,
+           T_press: 90.0, T_release: 37.0}
+physics:
+  mechanics: true
+  temperature: true
+  thermoelastic_heating: true
+  duhamel_pullback: true
+  perfusion: true
+  metabolism: true
+  area_ratio: none      # as the paper computed
+  lumped_capacity: true
+time: {t_end: 50.0, dt_max: 0.5, dt_initial: 0.01, scheme: bdf2, tol_T: 0.02, tol_u: 2.0e-5}
+output: {fields_at: [12.5, 25.0]}
+solver: {rtol: 1.0e-7, ksp_rtol: 1.0e-6}
