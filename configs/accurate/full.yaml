@@ -6,8 +6,12 @@
 # (docs/accuracy.md): time error controlled (BDF2, tol_T 0.02 K, tol_u 2e-5 mm; the
 # history restarts at the jump at 25 s), in-plane cells finer (they carry the spatial
 # error of the probe curves), lumped capacity (no instantaneous jump of the nodes next to
-# the patch when its temperature steps).  Its measured errors and wall time are in
-# docs/accuracy.md.
+# the patch when its temperature steps).  Measured against the extrapolated reference
+# (docs/accuracy.md): 0.08 / 0.64 / 0.55 / 0.05 K at the stratum corneum / viable
+# epidermis / dermis / fat probes and 9 % in the stress measures, 38,088 dofs, 215
+# steps, 298 s on `mpirun -n 2` (idle cores).  That is 2-10x closer than the paper's
+# setting (1.4 / 6.3 / 2.4 / 0.5 K, 11 %), but not within the 0.1 K and 2 % targets,
+# which no setting measured here reaches in the coupled scene (see docs/accuracy.md).
 name: full_accurate
 layers:
   - {name: stratum_corneum, cells: 1}

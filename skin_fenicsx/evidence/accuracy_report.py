@@ -11,7 +11,7 @@ import numpy as np
 
 from ..rundir import RunDirectory
 from . import convergence as cv
-from .report import fmt, revision, splice, stack_line, table
+from .report import ROOT, fmt, revision, splice, stack_line, table
 
 __all__ = ["Analysis", "analyse", "write_reference", "render", "plot", "write_report",
            "TARGET_K", "TARGET_REL"]
@@ -166,7 +166,8 @@ def _case_rows(a: Analysis) -> list:
 def _scene_section(a: Analysis) -> list[str]:
     st, r = a.study, a.ref
     out = [f"## Scene `{st.scene}`", ""]
-    out += [f"Runs: `{a.base}/`.  Space ladder: {_ladder_names(st.space)}; time ladder "
+    base = a.base.relative_to(ROOT) if a.base.is_relative_to(ROOT) else a.base
+    out += [f"Runs: `{base}/`.  Space ladder: {_ladder_names(st.space)}; time ladder "
             f"(on level {st.space[0].level}): {_ladder_names(st.time)}.  Curves compared "
             f"at {len(r.t)} times, every {st.grid_dt:g} s (adaptive runs interpolated "
             "monotonically within each load stage).", ""]
@@ -241,12 +242,17 @@ def plot(analyses: list[Analysis], png: Path) -> Path:
         row[0].set(title=f"{a.study.scene}: reference (dotted: {a.space.names[0]})",
                    xlabel="t (s)", ylabel="ϑ − ϑ_core (K)")
         row[0].legend(fontsize=7)
-        for ax, lad, what in ((row[1], a.space, "space"), (row[2], a.time, "time")):
-            for name, c in zip(lad.names, lad.curves):
-                ax.semilogy(r.t, np.maximum(_err_curve(c, r.curves), 1e-6), label=name)
-            ax.axhline(TARGET_K, color="k", lw=0.8, ls="--")
-            ax.set(title=f"{what} ladder: max over probes |ϑ − ϑ_ref|", xlabel="t (s)",
+        for name, c in zip(a.space.names, a.space.curves):
+            row[1].semilogy(r.t, np.maximum(_err_curve(c, r.curves), 1e-6), label=name)
+        row[1].set(title="space ladder: max |ϑ − ϑ_ref|", xlabel="t (s)",
                    ylabel="K")
+        for name, c in zip(a.time.names[:-1], a.time.curves[:-1]):
+            row[2].semilogy(r.t, np.maximum(_err_curve(c, a.time.curves[-1]), 1e-6),
+                            label=name)
+        row[2].set(title="time ladder: max |ϑ − ϑ(finest rung)|",
+                   xlabel="t (s)", ylabel="K")
+        for ax in row[1:3]:
+            ax.axhline(TARGET_K, color="k", lw=0.8, ls="--")
             ax.legend(fontsize=7)
         pts = [(x["wall"], x["probe_max"], _case_label(x["case"])) for x in a.rows
                if x["probe_max"] is not None and x.get("wall")]

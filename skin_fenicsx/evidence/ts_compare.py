@@ -545,7 +545,7 @@ def decision(runs) -> str:
     else:
         head = ("Decision: at matched tolerances PETSc TS (TSBDF order 2 with TSAdapt "
                 "basic) measured no worse than our BDF2 stepper (probe error no larger at "
-                "most tolerances, wall time at most 1.5 times), and no better either.  The "
+                "most tolerances, wall time at most 1.5 times; the ratios are below).  The "
                 "project keeps its own stepper for the coupled scenes because of what TS "
                 "would need there (below): a run resumed from a checkpoint must continue "
                 "the multistep history exactly, the per-field Newton test and the kept "
