@@ -210,7 +210,8 @@ def render(analyses: list[Analysis], command: str, ranks: int) -> str:
     """The generated block of ``docs/accuracy.md``."""
     load = os.getloadavg()
     out = [BEGIN, f"Written by `{command}` from the stored runs; do not edit this block by "
-           f"hand.  Every case ran as its own `mpirun -n {ranks}` job.  Code revision: "
+           "hand.  Every case ran as its own `mpirun` job (its ranks and code revision are "
+           f"in the tables; new runs start on {ranks}).  Report written at code revision "
            f"{revision()}.  Software: {stack_line()}.  Machine: {os.cpu_count()} cores; "
            f"load when the report was written {load[0]:.1f} (wall times of runs made while "
            "other jobs shared the cores are longer than on an idle machine).", ""]
