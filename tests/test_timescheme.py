@@ -193,26 +193,31 @@ def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(tmp_pat
 ERFC_TIMES = (0.02, 0.05, 0.1, 0.25, 0.5, 1.0)  # common output times (breakpoints), s
 
 
-def _erfc_run(**time):
-    """The erfc case (surface stepped to 90 °C at t = 0) to t = 1 s with the ``time``
-    changes: (the free nodal ϑ at ERFC_TIMES as rows, the StepRecorder)."""
-    cfg = _time(load_config(CONFIGS / "verification" / "erfc_transient.yaml"), **time)
+def _states_at(cfg, times):
+    """Run ``cfg`` landing on ``times``: (the free nodal ϑ there as rows, the StepRecorder)."""
     problem = build_problem(cfg)
     newton, stepper = build_solvers(problem, cfg)
-    stepper.breakpoints = sorted(set(stepper.breakpoints) | set(ERFC_TIMES))
+    stepper.breakpoints = sorted(set(stepper.breakpoints) | set(times))
     free = problem.state_blocks(free_only=True)["T"]
     states = {}
 
     class Grab(Observer):
         def on_step(self, rec):
-            for t in ERFC_TIMES:
+            for t in times:
                 if abs(rec.t - t) < 1e-9:
                     states[t] = problem.w.x.array[free].copy()
 
     rec = StepRecorder()
     stepper.run(0.0, cfg.time.dt_initial, observers=[Grab(), rec])
     newton.destroy()
-    return np.array([states[t] for t in ERFC_TIMES]), rec
+    return np.array([states[t] for t in times]), rec
+
+
+def _erfc_run(**time):
+    """The erfc case (surface stepped to 90 °C at t = 0) to t = 1 s with the ``time``
+    changes: (the free nodal ϑ at ERFC_TIMES as rows, the StepRecorder)."""
+    cfg = _time(load_config(CONFIGS / "verification" / "erfc_transient.yaml"), **time)
+    return _states_at(cfg, ERFC_TIMES)
 
 
 def _max_error(a, b):
@@ -277,22 +282,7 @@ def _jump_run(tol, restart=True):
     cfg = replace(cfg, indenter=replace(cfg.indenter, t_press=1.0, t_release=2.0))
     cfg = _time(cfg, scheme="bdf2", restart_at_jumps=restart, tol_T=tol, dt_initial=0.01,
                 dt_min=1e-12)
-    problem = build_problem(cfg)
-    newton, stepper = build_solvers(problem, cfg)
-    stepper.breakpoints = sorted(set(stepper.breakpoints) | set(JUMP_TIMES))
-    free = problem.state_blocks(free_only=True)["T"]
-    states = {}
-
-    class Grab(Observer):
-        def on_step(self, rec):
-            for t in JUMP_TIMES:
-                if abs(rec.t - t) < 1e-9:
-                    states[t] = problem.w.x.array[free].copy()
-
-    rec = StepRecorder()
-    stepper.run(0.0, cfg.time.dt_initial, observers=[Grab(), rec])
-    newton.destroy()
-    return np.array([states[t] for t in JUMP_TIMES]), rec
+    return _states_at(cfg, JUMP_TIMES)
 
 
 JUMP_TIMES = (1.02, 1.05, 1.1, 1.25, 1.5, 2.0)
