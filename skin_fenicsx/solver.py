@@ -228,7 +228,9 @@ class NewtonSolver:
         open_ = [k for k, ok in done.items() if not ok]
         dw = self.block_norms(snes.getSolutionUpdate())
         w = self.block_norms(snes.getSolution())
-        return [k for k in open_ if dw[k] <= self.STATIONARY * _EPS * w[k]]
+        # a zero update is a linear solve that did nothing (a Krylov method stopped at
+        # its first iterate), not a converged field
+        return [k for k in open_ if 0.0 < dw[k] <= self.STATIONARY * _EPS * w[k]]
 
     def _maybe_refresh(self, ksp, r: dict, done: dict) -> None:
         """Reuse mode: mark the kept preconditioner for a rebuild after a failed or costly

@@ -115,8 +115,8 @@ class TimeStepper:
         self.local_error = None  # of the last step with an estimate
         self._half = None  # the first step was taken as two halves of this size
         # states in the history since the start or the last jump of the boundary data,
-        # w_n included: differences of states (BDF2's rate, the predictor, the error
-        # estimate) use only these, never one across a jump
+        # w_n included: BDF2's rate and the error estimate difference only these, never
+        # states across a jump (the predictor, an initial guess, extrapolates regardless)
         self.run_len = 0
 
     # ------------------------------------------------------------------ state
@@ -162,7 +162,7 @@ class TimeStepper:
             p.set_time(t_new, dt)
             self._order = 1
         if self.tspec.predictor:
-            p.predict(dt, self.dt_prev if self.run_len >= 2 else None)
+            p.predict(dt, self.dt_prev)  # an initial guess only: extrapolated also across a jump
         else:
             p.restore()
         res = self.newton.solve()
