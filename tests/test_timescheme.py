@@ -223,7 +223,9 @@ def _erfc_run(**time):
 def _max_error(a, b):
     """max over the output times and the nodes (all ranks) of |a − b| (K), per time."""
     local = np.abs(a - b).max(axis=1) if a.shape[1] else np.zeros(len(a))
-    return COMM.allreduce(local, op=MPI.MAX)
+    out = np.empty_like(local)
+    COMM.Allreduce(np.ascontiguousarray(local), out, op=MPI.MAX)
+    return out
 
 
 def test_a_tight_tolerance_survives_the_round_off_floor_of_tiny_steps():
