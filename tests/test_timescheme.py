@@ -290,6 +290,7 @@ def _jump_run(tol, restart=True):
 JUMP_TIMES = (1.02, 1.05, 1.1, 1.25, 1.5, 2.0)
 
 
+@pytest.mark.serial  # compares the nodal states of two runs, laid out alike only serially
 def test_the_history_restarts_at_the_jump_of_the_patch_temperature():
     """After t_press the first step is backward Euler (no difference across the jump),
     no longer than dt_initial, checked; the error after the jump stays within 3.5 tol_T
