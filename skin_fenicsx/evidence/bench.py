@@ -42,7 +42,7 @@ from .report import ROOT, revision, stack_line, table
 
 __all__ = ["MESHES", "STACKS", "TUNED", "PLANS", "Case", "Plan", "case_tree", "worker",
            "run_case", "run_stages", "probe_error", "stress_error", "case_errors", "per_step",
-           "render_report", "log_to_stdout", "launcher_free_env"]
+           "render_report", "log_to_stdout", "launcher_free_env", "mpi_env"]
 
 log = logs.get_logger("bench")
 
@@ -321,7 +321,8 @@ def launcher_free_env(**extra) -> dict:
     return dict(env, **extra)
 
 
-def _mpi_env() -> dict:
+def mpi_env() -> dict:
+    """The environment of a child ``mpirun``: launcher-free, as root, one BLAS thread."""
     return launcher_free_env(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
                              OMPI_MCA_rmaps_base_oversubscribe="1", OPENBLAS_NUM_THREADS="1",
                              OMP_NUM_THREADS="1")
@@ -358,7 +359,7 @@ def run_case(out: Path, case: Case, force: bool = False) -> dict:
     log.info(f"[bench] {case.name}: mpirun -n {case.ranks} ... ({case.key()})")
     t0 = time.perf_counter()
     with open(d / "log.txt", "w") as fh:
-        rc = subprocess.run(cmd, env=_mpi_env(), cwd=ROOT, stdout=fh,
+        rc = subprocess.run(cmd, env=mpi_env(), cwd=ROOT, stdout=fh,
                             stderr=subprocess.STDOUT).returncode
     if rc != 0 or not res.is_file():
         result = dict(spec=case.key(), status=f"crashed (exit {rc}), see {d / 'log.txt'}",

@@ -41,7 +41,7 @@ import numpy as np
 
 from .. import logs
 from ..rundir import ProbeCurves, RunDirectory
-from .bench import LAYERS, MESHES, launcher_free_env
+from .bench import LAYERS, MESHES, mpi_env
 from .report import ROOT
 
 __all__ = ["Case", "Study", "STUDIES", "run_case", "run_study", "Ladder", "ladder",
@@ -238,9 +238,7 @@ def run_case(study: Study, case: Case, base: Path, ranks: int, force: bool = Fal
     with open(out.parent / f"{case.name}.log", "w") as fh:
         fh.write(" ".join(cmd) + "\n")
         fh.flush()
-        env = launcher_free_env(OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-                                OMPI_MCA_rmaps_base_oversubscribe="1", OPENBLAS_NUM_THREADS="1",
-                                OMP_NUM_THREADS="1")
+        env = mpi_env()
         rc = subprocess.run(cmd, env=env, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT).returncode
     log.info(f"[convergence]   exit {rc} after {time.perf_counter() - t0:.0f} s")
     return out
