@@ -368,6 +368,9 @@ class Sensitivity:
         return bool(self.parameters)
 
 
+#: Above this many dofs `solver.blocks: auto` takes geometric multigrid (docs/scaling.md).
+MG_CROSSOVER_DOFS = 40000
+
 _MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
 
 
@@ -406,9 +409,13 @@ class SolverSpec:
                               "longer than the mean cost per solve since the last rebuild, "
                               "that rebuild included) or its (more than refresh_its "
                               "iterations)")
-    blocks: str = param("direct", choices=("amg", "direct"),
-                        help="fieldsplit stack: amg (GAMG on u, BoomerAMG on ϑ) or direct "
-                             "(MUMPS on each block, ϑ first)")
+    blocks: str = param("auto", choices=("auto", "amg", "direct", "mg"),
+                        resolves="mg for coupled fieldsplit scenes on a tensor-product mesh "
+                                 f"of more than {MG_CROSSOVER_DOFS} dofs, direct otherwise",
+                        help="fieldsplit stack: direct (MUMPS on each block, ϑ first), mg "
+                             "(geometric multigrid on u over the nested mesh levels, "
+                             "BoomerAMG on ϑ; docs/scaling.md) or amg (GAMG on u, "
+                             "BoomerAMG on ϑ)")
     refresh_its: int = param(10, check=POSITIVE,
                              help="with refresh: its, rebuild after a solve needing more")
     lag_jacobian: bool = param(False, help="with reuse: keep the Jacobian too "
@@ -427,6 +434,8 @@ class SolverSpec:
     def __post_init__(self):
         if self.linear == "auto":  # no scene to choose by: see the resolves text above
             object.__setattr__(self, "linear", "mumps")
+        if self.blocks == "auto":
+            object.__setattr__(self, "blocks", "direct")
 
 
 @dataclass(frozen=True)
@@ -812,6 +821,25 @@ def _solver_stack(c: SimpleNamespace):
         two_fields = p.mechanics and p.temperature and p.volumetric != "fbar"
         plain = s.mumps_blr == 0 and not s.lag_jacobian
         s.linear = "fieldsplit" if two_fields and plain else "mumps"
+    if s.blocks == "auto":
+        big = _estimated_dofs(c) > MG_CROSSOVER_DOFS
+        s.blocks = "mg" if s.linear == "fieldsplit" and _lattice_mesh(c) and big \
+            and p.mechanics else "direct"
+
+
+def _lattice_mesh(c: SimpleNamespace) -> bool:
+    """Whether the mesh is the gmsh box grid, whose nodes form a tensor-product lattice."""
+    m = c.mesh
+    return m.file is None and (m.cell_type == "hexahedron" or m.tetrahedra == "kuhn")
+
+
+def _estimated_dofs(c: SimpleNamespace) -> int:
+    """Dofs of a box-grid scene: nodes of the lattice times the fields per node."""
+    m, f = c.mesh, 2 ** c.mesh.refine
+    plane = (m.patch_cells + m.outer_cells) * f + 1
+    depth = sum(layer.cells for layer in c.layers) * f + 1
+    per_node = 3 * bool(c.physics.mechanics) + bool(c.physics.temperature)
+    return plane * plane * depth * per_node
 
 
 def _solver_compatible(c: SimpleNamespace):
@@ -824,6 +852,13 @@ def _solver_compatible(c: SimpleNamespace):
     if c.physics.volumetric == "fbar" and s.linear != "mumps":
         _rule_fail(c, "solver.linear", s.linear, "physics.volumetric: fbar needs the 'mumps' "
                    "stack (the fieldsplit stack knows only the u and ϑ blocks)")
+    if s.blocks == "mg" and not _lattice_mesh(c):
+        _rule_fail(c, "solver.blocks", s.blocks, "multigrid needs the gmsh box grid "
+                   "(mesh.cell_type: hexahedron, or tetrahedron with mesh.tetrahedra: kuhn, "
+                   "and no mesh.file): its levels are read off the lattice of nodes")
+    if s.blocks == "mg" and s.linear != "fieldsplit":
+        _rule_fail(c, "solver.blocks", s.blocks, "multigrid is a block of the fieldsplit "
+                   "stack: set solver.linear: fieldsplit")
     if s.lag_jacobian and not (s.reuse and s.linear == "mumps"):
         _rule_fail(c, "solver.lag_jacobian", s.lag_jacobian,
                    "modified Newton needs solver.linear: mumps with solver.reuse: true")

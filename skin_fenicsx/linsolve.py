@@ -26,7 +26,12 @@ Stacks (``solver.linear`` in a config):
   BoomerAMG on the temperature block, with the system scaled symmetrically by its
   diagonal (``ksp_diagonal_scale``), because mechanical rows (N, stiffness contrast 2e5
   between layers) and thermal rows differ by orders of magnitude; it converges only
-  where the layers are not that different (docs/performance.md).
+  where the layers are not that different (docs/performance.md).  ``solver.blocks: mg``
+  keeps BoomerAMG on the temperature block and puts geometric multigrid on the
+  displacement block (:mod:`skin_fenicsx.multigrid`: nested lattice levels, Galerkin
+  coarse operators, block-Jacobi smoothing over vertical node columns), temperature
+  first as with direct blocks; its iterations do not grow with the mesh
+  (docs/scaling.md).  It needs a tensor-product mesh (hexahedra, or Kuhn tetrahedra).
 
 ``solver.ew`` switches on Eisenstat–Walker forcing terms for the Krylov stacks.  The
 Newton convergence test (per field, in solver.py) is not changed by any stack: every
@@ -156,6 +161,8 @@ def _fieldsplit(snes, opts, p, spec, space, blocks, A):
         (name,) = sets
         if spec.blocks == "direct":
             _direct_block(opts, p, "lu")
+        elif name == "u" and spec.blocks == "mg":
+            keep.append(_lattice_mg(opts, p, space, blocks, None))
         elif name == "u":
             _gamg(opts, p)
             A.setNearNullSpace(ns)
@@ -174,11 +181,25 @@ def _fieldsplit(snes, opts, p, spec, space, blocks, A):
         _direct_block(opts, p + "fieldsplit_u_", "cholesky")  # symmetric u block: LDLᵀ
         pc.setFieldSplitIS(("T", sets["T"]), ("u", sets["u"]))
         return keep
+    if spec.blocks == "mg":
+        _hypre(opts, p + "fieldsplit_T_")
+        keep.append(_lattice_mg(opts, p + "fieldsplit_u_", space, blocks, 1))
+        pc.setFieldSplitIS(("T", sets["T"]), ("u", sets["u"]))
+        return keep
     _gamg(opts, p + "fieldsplit_u_")
     _hypre(opts, p + "fieldsplit_T_")
     sets["u"].compose("nearnullspace", ns)  # PCFieldSplit hands it to the u block
     pc.setFieldSplitIS(("u", sets["u"]), ("T", sets["T"]))
     return keep
+
+
+def _lattice_mg(opts, q, space, blocks, split):
+    """Geometric multigrid on the u block (its levels go in at the first Jacobian)."""
+    from .multigrid import LatticeMG, configure_options
+
+    _, comp, x = _u_dof_coordinates(space, blocks)
+    configure_options(opts, q)
+    return LatticeMG(x, comp, space.mesh.comm, split)
 
 
 def _direct_block(opts, q, factor):
