@@ -16,6 +16,7 @@ import ufl
 
 __all__ = [
     "DOLFINX_VERSION",
+    "collapse",
     "cell_name",
     "lagrange_element",
     "mixed_element",
@@ -210,3 +211,57 @@ def versions() -> dict:
     except (ImportError, AttributeError):
         pass
     return out
+
+
+def collapse(W, i: int):
+    """``W.sub(i).collapse()`` as (space, dof map into W), computed once per space.
+
+    dolfinx 0.5.2 collapses a sub-space in a time that grows faster than linearly (minutes
+    per call at 2.4 million dofs); the problem, the solver stacks and the verification
+    code all need the same maps.
+    """
+    cache = W.__dict__.setdefault("_skin_collapsed", {})  # by identity, not ufl equality
+    if i not in cache:
+        cache[i] = _collapse_by_cells(W, i) or W.sub(i).collapse()
+    return cache[i]
+
+
+def _cell_dofs(dofmap):
+    """The cell dofs of a dofmap as a (cells, dofs) array, blocks unrolled."""
+    lst = dofmap.list
+    arr = np.asarray(lst.array if hasattr(lst, "array") else lst).reshape(
+        -1, dofmap.dof_layout.num_dofs)
+    bs = dofmap.bs
+    return (arr[:, :, None] * bs + np.arange(bs)).reshape(len(arr), -1)
+
+
+def _collapse_by_cells(W, i: int):
+    """(space, map) of sub-space ``i`` from a fresh space of its element, matched to W cell
+    by cell; None (collapse instead) unless every rank owns exactly the dofs it owns in W.
+    """
+    sub = W.sub(i)
+    element = sub.ufl_element() if hasattr(sub, "ufl_element") else sub.element
+    try:
+        V = function_space(W.mesh, element)
+    except Exception:  # an element this release cannot build a space from on its own
+        return None
+    v_cells, w_cells = _cell_dofs(V.dofmap), _cell_dofs(sub.dofmap)
+    n_v = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
+    n_v *= V.dofmap.index_map_bs
+    ok = v_cells.shape == w_cells.shape
+    wmap = np.full(n_v, -1, dtype=np.int32)
+    if ok:
+        wmap[v_cells.ravel()] = w_cells.ravel()
+        own_v = V.dofmap.index_map.size_local * V.dofmap.index_map_bs
+        own_w = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
+        ok = bool(np.all(wmap >= 0) and np.all(wmap[:own_v] < own_w)
+                  and np.all(wmap[own_v:] >= own_w))
+    if not W.mesh.comm.allreduce(ok, op=_mpi_land()):
+        return None
+    return V, wmap
+
+
+def _mpi_land():
+    from mpi4py import MPI
+
+    return MPI.LAND

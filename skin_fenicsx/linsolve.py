@@ -44,6 +44,8 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
+from . import compat
+
 __all__ = ["STACKS", "MUMPS_ORDERINGS", "configure", "field_index_sets",
            "rigid_body_modes", "uses_krylov"]
 
@@ -228,14 +230,24 @@ def field_index_sets(space, blocks) -> dict:
 
 
 def _u_dof_coordinates(space, blocks):
-    """Owned u dofs of ``space`` in ascending order: (W index, component, coordinates)."""
+    """Owned u dofs of ``space`` in ascending order: (W index, component, coordinates).
+
+    Kept on the space: a stack asks for them up to three times.
+    """
+    cache = space.__dict__
+    if "_skin_u_dofs" not in cache:
+        cache["_skin_u_dofs"] = _u_dofs_uncached(space, blocks)
+    return cache["_skin_u_dofs"]
+
+
+def _u_dofs_uncached(space, blocks):
     n_owned = space.dofmap.index_map.size_local * space.dofmap.index_map_bs
     if "T" not in blocks:  # a vector space of its own
         x = space.tabulate_dof_coordinates()
         bs = space.dofmap.index_map_bs
         dofs = np.arange(n_owned)
         return dofs, dofs % bs, x[dofs // bs]
-    V, wmap = space.sub(0).collapse()
+    V, wmap = compat.collapse(space, 0)
     wmap = np.asarray(wmap)
     x = V.tabulate_dof_coordinates()
     bs = V.dofmap.index_map_bs

@@ -100,6 +100,7 @@ class RunStatistics(Observer):
 
     def __init__(self):
         self.stats = dict(steps=0, newton=0, linear=0, cutbacks=0, assemble=0.0, solve=0.0,
+                          setup=0.0,
                           min_J=None,  # None until a step with mechanics reports one
                           error_rejects=0, max_error=None)  # with time error control
         self.rejected = 0
@@ -116,7 +117,7 @@ class RunStatistics(Observer):
         s["steps"] += 1
         for key, value in (("newton", rec.newton), ("linear", rec.linear),
                            ("cutbacks", rec.cutbacks), ("assemble", rec.assemble),
-                           ("solve", rec.solve)):
+                           ("solve", rec.solve), ("setup", rec.setup)):
             s[key] += value
         if rec.min_J is not None:
             s["min_J"] = rec.min_J if s["min_J"] is None else min(s["min_J"], rec.min_J)

@@ -369,7 +369,7 @@ class SkinProblem:
             if space is self.W:
                 V, dofs = self.W, np.arange(len(self.w.x.array), dtype=np.int32)
             else:
-                V, dofs = self.W.sub(sub_index).collapse()
+                V, dofs = compat.collapse(self.W, sub_index)
             self._maps[name] = np.asarray(dofs, dtype=np.int32)
             self._out[name] = fem.Function(V, name={"u": "displacement", "T": "temperature_K",
                                                     "Jbar": "J_bar"}[name])

@@ -36,7 +36,8 @@ class NewtonResult:
     reason: str
     history: list = field(default_factory=list)  # [{field: residual norm}] per iteration
     assemble_time: float = 0.0
-    solve_time: float = 0.0
+    solve_time: float = 0.0  # the rest of the wall time, set-up included
+    setup_time: float = 0.0  # preconditioner set-ups (factorisations, multigrid levels)
     pc_setups: int = 0  # factorisations / preconditioner set-ups during this solve
     retried: bool = False  # a stale preconditioner failed; solved again with a fresh one
     shortened: int = 0  # Newton steps the domain guard shortened
@@ -170,6 +171,8 @@ class NewtonSolver:
         self._keep = linsolve.configure(self.snes, s, p, self.w.function_space, self.blocks,
                                         self.A)
         self.reuse = bool(s.reuse)
+        # KSPSolve scales a diagonally scaled system (blocks: amg) before its set-up
+        self._timed_setup = not (s.linear == "fieldsplit" and s.blocks == "amg")
         self.lag = self.reuse and bool(s.lag_jacobian)  # modified Newton
         self._fresh = True  # the next Jacobian evaluation rebuilds the preconditioner
         self.snes.setFromOptions()
@@ -219,6 +222,13 @@ class NewtonSolver:
             self._pc_setups += 1
             self._fresh = False
             self._cycle = [0.0, 0]
+            if self._timed_setup:  # set up now, to time it apart from the solves
+                t0 = _time.perf_counter()
+                ksp = snes.getKSP()
+                ksp.setOperators(A, P)
+                ksp.setUp()
+                ksp.setUpOnBlocks()
+                self._timers[1] += _time.perf_counter() - t0
 
     def _refresh_due(self, its: int) -> bool:
         """Whether the kept preconditioner should be rebuilt after the last linear solve.
@@ -339,6 +349,7 @@ class NewtonSolver:
                             reason=_REASONS.get(reason, str(reason)), history=self.history,
                             assemble_time=self._timers[0],
                             solve_time=max(0.0, total - self._timers[0]),
+                            setup_time=self._timers[1],
                             pc_setups=self._pc_setups, retried=retried,
                             shortened=0 if self.guard is None else self.guard.shortened)
 

@@ -73,6 +73,7 @@ class StepRecord:
     solve: float
     min_J: float | None
     error: float | None = None  # weighted local error estimate (<= 1: within tolerance)
+    setup: float = 0.0  # of it in preconditioner set-ups (factorisations, multigrid)
     order: int = 1  # of the step's formula
     rejected: int = 0  # attempts rejected by the error estimate
     # the estimated local error of the step, a local array of the state (None: no estimate)
@@ -226,7 +227,7 @@ class TimeStepper:
             total.append(r2)
         res = replace(total[-1], **{k: sum(getattr(r, k) for r in total) for k in
                                     ("iterations", "linear_iterations", "assemble_time",
-                                     "solve_time")})
+                                     "solve_time", "setup_time")})
         err = None
         if why is None:
             est = self._estimator_of_problem()
@@ -331,7 +332,8 @@ class TimeStepper:
             rec = StepRecord(step=step, t=t, dt=h, newton=res.iterations,
                              linear=res.linear_iterations, cutbacks=cut,
                              wall=_time.perf_counter() - wall0, assemble=res.assemble_time,
-                             solve=res.solve_time, min_J=minJ, error=err,
+                             solve=res.solve_time, setup=res.setup_time, min_J=minJ,
+                             error=err,
                              order=self._order, rejected=rejected,
                              local_error=self.local_error)
             for obs in observers:

@@ -166,7 +166,7 @@ def block_indices(W, names=("u", "T")) -> dict:
     n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
     out = {}
     for i, name in enumerate(names):
-        _, dofs = W.sub(i).collapse()
+        _, dofs = compat.collapse(W, i)
         dofs = np.asarray(dofs, dtype=np.int32)
         out[name] = dofs[dofs < n_owned]
     return out
@@ -233,8 +233,8 @@ class ManufacturedProblem:
         el_T = compat.lagrange_element(cell, 1)
         self.W = W = compat.function_space(self.mesh, compat.mixed_element([el_u, el_T]))
         self.w, self.w_n, self.w_nm1 = fem.Function(W), fem.Function(W), fem.Function(W)
-        self.V_u, self.map_u = W.sub(0).collapse()
-        self.V_T, self.map_T = W.sub(1).collapse()
+        self.V_u, self.map_u = compat.collapse(W, 0)
+        self.V_T, self.map_T = compat.collapse(W, 1)
 
     def _exact_and_rates(self):
         """The exact (u, ϑ) at the new time; the previous state and the rates of the sources.
@@ -540,7 +540,7 @@ def deformed_heated_state(problem, f, scale: float = 1.0):
                                -0.2 * X[2] * (1 + 0.3 * ufl.sin(X[1] / L))))
     theta = cfg.T_core + scale * 20.0 * (X[2] / H) ** 2 * (1 + 0.2 * X[0] / L)
     for i, expr in ((0, u), (1, theta)):
-        Vs, dofs = problem.W.sub(i).collapse()
+        Vs, dofs = compat.collapse(problem.W, i)
         g = fem.Function(Vs)
         g.interpolate(fem.Expression(expr, compat.interpolation_points(Vs)))
         f.x.array[np.asarray(dofs)] = g.x.array
@@ -563,8 +563,8 @@ def tangent_check(cfg, comm=MPI.COMM_WORLD, eps=tuple(2.0 ** -k for k in range(7
     deformed_heated_state(problem, problem.w_n, 0.8)
     problem.set_time(0.5, 0.5)
     blocks = problem.field_blocks()
-    _, dofs_u = problem.W.sub(0).collapse()
-    _, dofs_T = problem.W.sub(1).collapse()
+    _, dofs_u = compat.collapse(problem.W, 0)
+    _, dofs_T = compat.collapse(problem.W, 1)
     rng = np.random.default_rng(seed + comm.rank)
     out = dict(taylor={}, dofs=problem.num_dofs())
     for name, parts in (("u", (1e-3, 0.0)), ("T", (0.0, 0.1)), ("u+T", (1e-3, 0.1))):

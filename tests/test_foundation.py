@@ -134,3 +134,39 @@ def test_mesh_file_round_trip(demo_config, shared_tmp):
     one = fem.Constant(read.mesh, 1.0)
     ds = read.ds(1)
     assert _integral(one * ds(FACETS["patch"])) == pytest.approx(1.0, rel=1e-12)
+
+
+@pytest.mark.parametrize("cell", ["hexahedron", "tetrahedron"])
+def test_collapsed_sub_spaces_carry_the_same_fields(cell):
+    """compat.collapse builds the sub-spaces cell by cell (dolfinx 0.5.2's own collapse is
+    minutes at 2.4 million dofs): its maps must carry a field of the mixed space onto the
+    same field of the sub-space as dolfinx's collapse does."""
+    from dolfinx import fem, mesh as dmesh
+    from mpi4py import MPI
+
+    from skin_fenicsx import compat
+
+    comm = MPI.COMM_WORLD
+    msh = dmesh.create_box(comm, [[0, 0, 0], [1, 2, 3]], [3, 4, 5],
+                           getattr(dmesh.CellType, cell))
+    name = compat.cell_name(msh)
+    W = compat.function_space(msh, compat.mixed_element(
+        [compat.lagrange_element(name, 1, shape=(3,)), compat.lagrange_element(name, 1)]))
+    w = fem.Function(W)
+    w.x.array[:] = np.random.default_rng(comm.rank).random(len(w.x.array))
+    w.x.scatter_forward()
+    for i in (0, 1):
+        assert compat._collapse_by_cells(W, i) is not None  # the fast path applies
+        V, wmap = compat.collapse(W, i)
+        V_ref, wmap_ref = W.sub(i).collapse()
+        x = V.tabulate_dof_coordinates()
+        x_ref = V_ref.tabulate_dof_coordinates()
+        bs = V.dofmap.index_map_bs
+        ours = {(tuple(np.round(x[d // bs], 9)), d % bs): w.x.array[wmap[d]]
+                for d in range(len(wmap))}
+        theirs = {(tuple(np.round(x_ref[d // bs], 9)), d % bs): w.x.array[wmap_ref[d]]
+                  for d in range(len(wmap_ref))}
+        assert ours == theirs
+        assert compat.collapse(W, i)[0] is V  # computed once
+        own = V.dofmap.index_map.size_local * bs
+        assert own == V_ref.dofmap.index_map.size_local * bs

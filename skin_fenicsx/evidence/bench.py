@@ -74,6 +74,8 @@ STACKS = {
     "fs-direct": dict(linear="fieldsplit", blocks="direct", reuse=True, refresh="cost",
                       ksp_rtol=1e-6, rtol=1e-7),
 }
+# the same block Gauss-Seidel with geometric multigrid on u and BoomerAMG on ϑ
+STACKS["fs-mg"] = dict(STACKS["fs-direct"], blocks="mg")
 TUNED = "fs-direct"
 
 #: Set-ups of the paper stage: role -> (stack, label).
@@ -224,10 +226,12 @@ def case_tree(case: Case) -> dict:
     Returns
     -------
     dict
-        full.yaml with the case's mesh level, time step, end time and stack.
+        full.yaml with the case's mesh (a name of :data:`MESHES`, with ``L<k>`` appended
+        for ``mesh.refine`` k), time step, end time and stack.
     """
     d = base_config()
-    m = dict(MESHES[case.mesh])
+    name, _, level = case.mesh.partition("L")  # "G1L2": mesh G1 at mesh.refine 2
+    m = dict(MESHES[name], refine=int(level or 0))
     layers = m.pop("layers")
     d["layers"] = [dict(name=n, cells=c) for n, c in zip(LAYERS, layers)]
     d["mesh"] = dict(d.get("mesh") or {}, cell_type="hexahedron", **m)
@@ -281,7 +285,8 @@ def worker(spec_file: Path) -> int:
     status, summary = _run(spec, Path(spec_file), comm, recorder)
     wall = time.perf_counter() - t0
     records = [dict(t=r.t, dt=r.dt, newton=r.newton, linear=r.linear, cutbacks=r.cutbacks,
-                    wall=r.wall, assemble=r.assemble, solve=r.solve) for r in recorder.records]
+                    wall=r.wall, assemble=r.assemble, solve=r.solve, setup=r.setup)
+               for r in recorder.records]
     mem = comm.gather(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, root=0)
     if comm.rank == 0:
         result = dict(spec=spec["key"], status=status, ranks=comm.size, wall_s=wall,
