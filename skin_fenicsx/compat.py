@@ -229,8 +229,10 @@ def collapse(W, i: int):
 def _cell_dofs(dofmap):
     """The cell dofs of a dofmap as a (cells, dofs) array, blocks unrolled."""
     lst = dofmap.list
-    arr = np.asarray(lst.array if hasattr(lst, "array") else lst).reshape(
-        -1, dofmap.dof_layout.num_dofs)
+    if hasattr(lst, "offsets"):  # 0.5: an AdjacencyList
+        arr = np.asarray(lst.array).reshape(len(lst.offsets) - 1, -1)
+    else:  # 0.9: a (cells, dofs) array
+        arr = np.asarray(lst)
     bs = dofmap.bs
     return (arr[:, :, None] * bs + np.arange(bs)).reshape(len(arr), -1)
 
