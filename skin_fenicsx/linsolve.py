@@ -164,7 +164,7 @@ def _fieldsplit(snes, opts, p, spec, space, blocks, A):
         if spec.blocks == "direct":
             _direct_block(opts, p, "lu")
         elif name == "u" and spec.blocks == "mg":
-            keep.append(_lattice_mg(opts, p, space, blocks, None))
+            keep += [k for k in (_lattice_mg(opts, p, space, blocks, None),) if k]
         elif name == "u":
             _gamg(opts, p)
             A.setNearNullSpace(ns)
@@ -185,7 +185,7 @@ def _fieldsplit(snes, opts, p, spec, space, blocks, A):
         return keep
     if spec.blocks == "mg":
         _hypre(opts, p + "fieldsplit_T_")
-        keep.append(_lattice_mg(opts, p + "fieldsplit_u_", space, blocks, 1))
+        keep += [k for k in (_lattice_mg(opts, p + "fieldsplit_u_", space, blocks, 1),) if k]
         pc.setFieldSplitIS(("T", sets["T"]), ("u", sets["u"]))
         return keep
     _gamg(opts, p + "fieldsplit_u_")
@@ -200,8 +200,13 @@ def _lattice_mg(opts, q, space, blocks, split):
     from .multigrid import LatticeMG, configure_options
 
     _, comp, x = _u_dof_coordinates(space, blocks)
+    mg = LatticeMG(x, comp, space.mesh.comm, split)
+    if mg.num_levels == 1:  # nothing coarser (an odd number of intervals on an axis)
+        mg.destroy()
+        _direct_block(opts, q, "cholesky")  # the coarse solve of multigrid, on its own
+        return None
     configure_options(opts, q)
-    return LatticeMG(x, comp, space.mesh.comm, split)
+    return mg
 
 
 def _direct_block(opts, q, factor):

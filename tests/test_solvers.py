@@ -164,8 +164,21 @@ def test_cost_rule_refreshes_and_bounds_the_cost(coarse):
 
 
 def test_auto_picks_the_block_stack_for_coupled_scenes():
-    coupled = config_from_dict({}, source="x.yaml").solver
+    from skin_fenicsx.config import MG_CROSSOVER_DOFS
+
+    small = {"mesh": {"patch_cells": 2, "outer_cells": 7, "outer_progression": 1.3},
+             "layers": [{"name": n, "cells": c} for n, c in
+                        zip(("stratum_corneum", "viable_epidermis", "dermis",
+                             "subcutaneous_fat"), (1, 2, 5, 6))]}
+    assert 4 * 10 * 10 * 15 < MG_CROSSOVER_DOFS  # the demo mesh: direct blocks
+    coupled = config_from_dict(small, source="x.yaml").solver
     assert (coupled.linear, coupled.blocks) == ("fieldsplit", "direct")
+    # level 3 of the demo mesh (2.4 million dofs): multigrid on u
+    big = dict(small, mesh=dict(small["mesh"], refine=3))
+    assert config_from_dict(big, source="x.yaml").solver.blocks == "mg"
+    # not a lattice (extruded tetrahedra): direct blocks at any size
+    tets = dict(big, mesh=dict(big["mesh"], cell_type="tetrahedron"))
+    assert config_from_dict(tets, source="x.yaml").solver.blocks == "direct"
     fbar = config_from_dict({"physics": {"volumetric": "fbar"}}, source="x.yaml").solver
     assert fbar.linear == "mumps"
     heat = config_from_dict({"physics": {"mechanics": False}}, source="x.yaml").solver
@@ -183,6 +196,7 @@ def test_auto_picks_the_block_stack_for_coupled_scenes():
     (dict(refresh_its=0), "solver.refresh_its"),
     (dict(refresh="sometimes"), "solver.refresh"),
     (dict(linear="fieldsplit", blocks="ilu"), "solver.blocks"),
+    (dict(linear="mumps", blocks="mg"), "solver.blocks"),
     (dict(reuse=False, lag_jacobian=True), "solver.lag_jacobian"),
     (dict(lag_jacobian=True, ew=True), "solver.lag_jacobian"),
     (dict(reuse=True, lag_rate=1.5), "solver.lag_rate"),
@@ -190,3 +204,13 @@ def test_auto_picks_the_block_stack_for_coupled_scenes():
 def test_solver_section_errors_name_the_key(solver, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         config_from_dict({"solver": solver}, source="x.yaml")
+
+
+@pytest.mark.serial
+def test_mg_off_the_lattice_names_the_key():
+    tree = {"mesh": {"cell_type": "tetrahedron"},
+            "solver": {"linear": "fieldsplit", "blocks": "mg"}}
+    with pytest.raises(ConfigError, match=r"solver\.blocks.*box grid"):
+        config_from_dict(tree, source="x.yaml")
+    tree["mesh"]["tetrahedra"] = "kuhn"  # the Kuhn split keeps the lattice
+    assert config_from_dict(tree, source="x.yaml").solver.blocks == "mg"
