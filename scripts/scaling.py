@@ -27,7 +27,7 @@ from skin_fenicsx.evidence import bench, scaling  # noqa: E402
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", type=Path, default=ROOT / "scaling_out")
-    ap.add_argument("--sizes", nargs="+", default=list(scaling.SIZES))
+    ap.add_argument("--sizes", nargs="+", default=[*scaling.SIZES, scaling.PAPER])
     ap.add_argument("--ranks", nargs="+", type=int, default=[1, 2])
     ap.add_argument("--stacks", nargs="+", default=list(scaling.STACKS),
                     choices=list(scaling.STACKS))

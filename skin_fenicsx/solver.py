@@ -228,6 +228,10 @@ class NewtonSolver:
                 ksp.setOperators(A, P)
                 ksp.setUp()
                 ksp.setUpOnBlocks()
+                pc = ksp.getPC()
+                if pc.getType() == "fieldsplit":  # its blocks set up lazily otherwise
+                    for sub in pc.getFieldSplitSubKSP():
+                        sub.setUp()
                 self._timers[1] += _time.perf_counter() - t0
 
     def _refresh_due(self, its: int) -> bool:

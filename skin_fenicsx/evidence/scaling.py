@@ -37,20 +37,25 @@ DT = 0.5
 SIZES = ("G1L0", "G1L1", "G1L2", "G1L3")
 #: The direct stack's sizes: at level 3 the block factors would need about
 #: (memory per dof at level 2) x (growth) beyond the machine's 24 GB (see the report).
-DIRECT_SIZES = ("G1L0", "G1L1", "G1L2")
+DIRECT_SIZES = ("G1L0", "G1L1", "G1L2", "PL0")
+#: The paper's mesh (92,500 dofs; multigrid coarsens it twice, to 6 x 6 x 9 cells), on 2
+#: ranks only: where configs/full.yaml sits against the crossover.
+PAPER = "PL0"
 STACKS = ("fs-direct", "fs-mg")
 TARGETS = dict(iterations=1.5, time_exponent=1.15, memory_ratio=2.0)
 
 
-def cases(ranks=(1, 2), sizes=SIZES, stacks=STACKS) -> list[Case]:
-    """The cases: every size × stack × rank count (direct only up to its largest size)."""
+def cases(ranks=(1, 2), sizes=SIZES + (PAPER,), stacks=STACKS) -> list[Case]:
+    """The cases: every size × stack × rank count (direct only up to its largest size,
+    the paper's mesh on 2 ranks only)."""
     out = []
     for size in sizes:
         for stack in stacks:
             if stack == "fs-direct" and size not in DIRECT_SIZES:
                 continue
             for n in ranks:
-                out.append(Case(size, DT, stack, n, T_END))
+                if size != PAPER or n == 2:
+                    out.append(Case(size, DT, stack, n, T_END))
     return out
 
 
@@ -131,7 +136,7 @@ def _growth(rows: dict, ranks: int) -> tuple[list, dict]:
     """Growth lines and figures {stack: {exponent_time, exponent_memory, its_ratio}}."""
     lines, figs = [], {}
     for stack in STACKS:
-        by = {s["dofs"]: s for s in rows.get((stack, ranks), {}).values()}
+        by = {s["dofs"]: s for k, s in rows.get((stack, ranks), {}).items() if k in SIZES}
         big = {d: s for d, s in by.items() if d >= 1e4}
         if len(big) < 2:
             continue
@@ -169,6 +174,8 @@ def _strong(rows: dict) -> list[str]:
     lines = []
     for stack in STACKS:
         one, two = rows.get((stack, 1), {}), rows.get((stack, 2), {})
+        if not one:
+            continue
         for size in sorted(set(one) & set(two), key=lambda k: one[k]["dofs"]):
             a, b = one[size], two[size]
             lines.append(f"- `{stack}` {size} ({a['dofs']:,} dofs): {fmt(a['step'], 3)} s per "
