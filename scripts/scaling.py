@@ -7,8 +7,10 @@ on the displacement block, on 1 and 2 ranks; each case is its own ``mpirun`` job
 under OUT/ and reused unless ``--force``.  Cases and report:
 :mod:`skin_fenicsx.evidence.scaling`.
 
+``--quick``: levels 0 and 1 on one rank, in a temporary folder (about a minute).
+
 Usage:
-    scripts/scaling.py [--out DIR] [--sizes G1L0 G1L1 ...] [--ranks 1 2] [--force]
+    scripts/scaling.py [--quick] [--out DIR] [--sizes G1L0 G1L1 ...] [--ranks 1 2] [--force]
                        [--report-only] [--doc FILE]
 """
 
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -34,8 +37,12 @@ def main(argv=None) -> int:
     ap.add_argument("--force", action="store_true", help="run stored cases again")
     ap.add_argument("--report-only", action="store_true", help="only the stored runs")
     ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "scaling.md")
+    ap.add_argument("--quick", action="store_true", help="levels 0-1, 1 rank, temp folder")
     a = ap.parse_args(argv)
     bench.log_to_stdout()
+    if a.quick:
+        tmp = Path(tempfile.mkdtemp(prefix="scaling_quick_"))
+        a.out, a.doc, a.sizes, a.ranks = tmp / "runs", tmp / "scaling.md", ["G1L0", "G1L1"], [1]
     todo = scaling.cases(a.ranks, a.sizes, a.stacks)
     if a.report_only:
         results = [(c, r) for c in todo if (r := bench._load(a.out, c)) is not None]

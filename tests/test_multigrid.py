@@ -110,10 +110,15 @@ def lattice_scene():
     return cfg
 
 
-def test_mg_stack_matches_mumps(lattice_scene):
+@pytest.mark.parametrize("cells", ["hexahedron", "kuhn"])
+def test_mg_stack_matches_mumps(lattice_scene, cells):
+    """On Q1 hexahedra the transfer is the exact embedding; on Kuhn tetrahedra (P1, not
+    nested) it is trilinear interpolation, and the answer must be the same."""
     from test_solvers import ABS_T, REL_U, _solve, _with_solver
 
     cfg = lattice_scene
+    if cells == "kuhn":
+        cfg = replace(cfg, mesh=replace(cfg.mesh, cell_type="tetrahedron", tetrahedra="kuhn"))
     u_ref, T_ref, _ = _solve(_with_solver(cfg, linear="mumps", reuse=False, lag_jacobian=False,
                                           ew=False, mumps_blr=0.0))
     u, T, totals = _solve(_with_solver(cfg, linear="fieldsplit", blocks="mg", reuse=True))
