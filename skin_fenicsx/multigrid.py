@@ -182,9 +182,11 @@ class LatticeMG:
     prolongations and the column smoothers go in at the first Jacobian (``attach``).
     """
 
-    def __init__(self, X: np.ndarray, comp: np.ndarray, comm, split: int | None):
+    def __init__(self, X: np.ndarray, comp: np.ndarray, comm, split: int | None,
+                 columns: bool = True):
         self.levels, self.Ps = hierarchy(X, comp, comm)
         self.comm, self.split = comm, split  # split: the u block's place in the fieldsplit
+        self.columns = columns  # False: the smoother the options give (for comparisons)
         self.attached = False
 
     @property
@@ -205,7 +207,7 @@ class LatticeMG:
         mg.setMGLevels(self.num_levels)
         for k, Pk in enumerate(reversed(self.Ps)):  # PCMG: level 0 is the coarsest
             mg.setMGInterpolation(k + 1, Pk)
-        for k, level in enumerate(reversed(self.levels[:-1])):
+        for k, level in enumerate(reversed(self.levels[:-1]) if self.columns else ()):
             spc = mg.getMGSmoother(k + 1).getPC()
             spc.setType("asm")
             spc.setASMType(PETSc.PC.ASMType.BASIC)  # symmetric block Jacobi

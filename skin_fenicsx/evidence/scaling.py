@@ -145,14 +145,28 @@ def _growth(rows: dict, ranks: int) -> tuple[list, dict]:
         em = fit_exponent(d, [big[x]["kb_per_dof"] * x for x in d])
         lin = [big[x]["linear"] for x in d]
         kb = [big[x]["kb_per_dof"] for x in d]
+        net = _net_kb_per_dof(by, d)
         figs[stack] = dict(time=et, memory=em, its_ratio=max(lin) / max(min(lin), 1e-12),
-                           mem_ratio=max(kb) / min(kb), dofs=(d[0], d[-1]))
+                           mem_ratio=max(kb) / min(kb), dofs=(d[0], d[-1]),
+                           net_ratio=max(net) / min(net) if net else None)
         lines.append(f"- `{stack}`, {ranks} rank(s), {d[0]:,} to {d[-1]:,} dofs: time per "
                      f"step grows as dofs^{fmt(et, 3)}, memory as dofs^{fmt(em, 3)}; linear "
                      f"iterations per Newton step from {fmt(min(lin), 3)} to "
                      f"{fmt(max(lin), 3)} (ratio {fmt(max(lin) / min(lin), 3)}); memory per "
-                     f"dof from {fmt(min(kb), 3)} to {fmt(max(kb), 3)} kB.")
+                     f"dof from {fmt(min(kb), 3)} to {fmt(max(kb), 3)} kB"
+                     + (f", net of the smallest run's footprint from {fmt(min(net), 3)} to "
+                        f"{fmt(max(net), 3)} kB." if net else "."))
     return lines, figs
+
+
+def _net_kb_per_dof(by: dict, sizes: list) -> list:
+    """Memory per dof above the footprint of the smallest run (libraries, the Python
+    interpreter, form kernels: about 200 MB per process whatever the size), in kB."""
+    if not by or min(by) in sizes:
+        return []
+    d0 = min(by)
+    m0 = by[d0]["kb_per_dof"] * d0
+    return [(by[x]["kb_per_dof"] * x - m0) / (x - d0) for x in sizes]
 
 
 def _targets(figs: dict) -> list[str]:
@@ -166,6 +180,9 @@ def _targets(figs: dict) -> list[str]:
                f["time"] is not None and f["time"] <= t["time_exponent"]),
               (f"memory per dof constant within a factor of {t['memory_ratio']:g}",
                f["mem_ratio"], f["mem_ratio"] <= t["memory_ratio"])]
+    if f.get("net_ratio") is not None:
+        checks.append(("the same, net of the smallest run's footprint per process",
+                       f["net_ratio"], f["net_ratio"] <= t["memory_ratio"]))
     return [f"- {what}: measured {fmt(val, 3)}, {'met' if ok else 'NOT met'}."
             for what, val, ok in checks]
 
