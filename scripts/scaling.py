@@ -10,8 +10,8 @@ under OUT/ and reused unless ``--force``.  Cases and report:
 ``--quick``: levels 0 and 1 on one rank, in a temporary folder (about a minute).
 
 Usage:
-    scripts/scaling.py [--quick] [--out DIR] [--sizes G1L0 G1L1 ...] [--ranks 1 2] [--force]
-                       [--report-only] [--doc FILE]
+    scripts/scaling.py [--quick] [--whole] [--out DIR] [--sizes G1L0 G1L1 ...]
+                       [--ranks 1 2] [--force] [--report-only] [--doc FILE]
 """
 
 from __future__ import annotations
@@ -38,6 +38,8 @@ def main(argv=None) -> int:
     ap.add_argument("--report-only", action="store_true", help="only the stored runs")
     ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "scaling.md")
     ap.add_argument("--quick", action="store_true", help="levels 0-1, 1 rank, temp folder")
+    ap.add_argument("--whole", action="store_true",
+                    help="also the whole paper scene with both stacks (about 20 min)")
     a = ap.parse_args(argv)
     bench.log_to_stdout()
     if a.quick:
@@ -48,6 +50,8 @@ def main(argv=None) -> int:
         results = [(c, r) for c in todo if (r := bench._load(a.out, c)) is not None]
     else:
         results = scaling.run_all(a.out, todo, force=a.force)
+        if a.whole:
+            scaling.run_all(a.out / "whole", scaling.WHOLE, force=a.force)
     doc = scaling.render(a.out, results, a.doc, a.doc.with_suffix(".png"))
     print(f"wrote {doc} and {doc.with_suffix('.png')}")
     return 0

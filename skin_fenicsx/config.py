@@ -369,7 +369,7 @@ class Sensitivity:
 
 
 #: Above this many dofs `solver.blocks: auto` takes geometric multigrid (docs/scaling.md).
-MG_CROSSOVER_DOFS = 40000
+MG_CROSSOVER_DOFS = 50000
 
 _MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
 

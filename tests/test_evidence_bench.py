@@ -172,7 +172,7 @@ def test_bench_quick(tmp_path):
     assert "## Work-precision, plan `smoke`" in doc and "## Paper stage" in doc
     rows = [ln for ln in doc.splitlines() if ln.startswith("| G1_dt")]
     assert len(rows) == 3 and all("| completed |" in ln for ln in rows)
-    assert doc.count("| `fs-direct` (the default) |") == 2
+    assert doc.count("| `fs-direct` (direct blocks) |") == 2
     assert "Same answer" in doc
 
 

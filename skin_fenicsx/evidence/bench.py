@@ -69,8 +69,9 @@ STACKS = {
     "mumps-mn": dict(linear="mumps", reuse=True, lag_jacobian=True, lag_rate=0.5),
     "fieldsplit": dict(linear="fieldsplit", blocks="amg", reuse=False, ksp_rtol=1e-6,
                        ksp_max_it=100),
-    # the default of configs/full.yaml: ϑ-then-u block Gauss-Seidel, MUMPS factors of both
-    # blocks kept and rebuilt by the cost rule, Newton at a per-field residual 1e-7
+    # the default below the crossover of solver.blocks: auto (50,000 dofs): ϑ-then-u block
+    # Gauss-Seidel, MUMPS factors of both blocks kept and rebuilt by the cost rule, Newton
+    # at a per-field residual 1e-7
     "fs-direct": dict(linear="fieldsplit", blocks="direct", reuse=True, refresh="cost",
                       ksp_rtol=1e-6, rtol=1e-7),
 }
@@ -82,8 +83,8 @@ TUNED = "fs-direct"
 PAPER_ROLES = {
     "naive": ("mumps", "MUMPS, fresh LU every Newton iteration, Newton rtol 1e-8"),
     "previous": ("mumps-reuse", "coupled MUMPS LU kept, GMRES, cost rule, Newton rtol 1e-8"),
-    "one rank": (TUNED, f"`{TUNED}` (the default)"),
-    "whole": (TUNED, f"`{TUNED}` (the default)"),
+    "one rank": (TUNED, f"`{TUNED}` (direct blocks)"),
+    "whole": (TUNED, f"`{TUNED}` (direct blocks)"),
 }
 
 

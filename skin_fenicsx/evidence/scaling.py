@@ -43,6 +43,9 @@ DIRECT_SIZES = ("G1L0", "G1L1", "G1L2", "PL0")
 PAPER = "PL0"
 STACKS = ("fs-direct", "fs-mg")
 TARGETS = dict(iterations=1.5, time_exponent=1.15, memory_ratio=2.0)
+#: The whole paper scene (configs/full.yaml, 0-50 s) with each stack on 2 ranks, stored
+#: under OUT/whole/: set-up weighs less over 100 steps than over the first two.
+WHOLE = tuple(Case("P", 0.5, stack, 2, 50.0) for stack in STACKS)
 
 
 def cases(ranks=(1, 2), sizes=SIZES + (PAPER,), stacks=STACKS) -> list[Case]:
@@ -259,6 +262,28 @@ def _projection(rows: dict, figs: dict) -> list[str]:
     return lines
 
 
+def _whole_scene(out: Path) -> list[str]:
+    """The crossover check on a whole run: configs/full.yaml to 50 s with both stacks."""
+    got = [(c, bench._load(Path(out) / "whole", c)) for c in WHOLE]
+    got = [(c, r) for c, r in got if r is not None]
+    if not got:
+        return ["The whole paper scene was not run with both stacks (scripts/scaling.py "
+                "--whole)."]
+    lines = ["The paper's scene to 50 s (configs/full.yaml, 92,500 dofs, 100 steps, 2 "
+             "ranks), where the preconditioner set-up is spread over more steps than in the "
+             "two-step cases above:", ""]
+    for c, r in got:
+        ps = bench.per_step(r)
+        mem = max(r.get("peak_rss_mb") or [float("nan")])
+        lines.append(f"- `{c.stack}`: {r['status'][:60]}; {fmt(r['wall_s'], 4)} s in all, "
+                     f"{ps['steps']} steps, {fmt(ps['newton'], 3)} Newton and "
+                     f"{fmt(ps['linear'] / max(ps['newton'], 1e-12), 3)} linear iterations "
+                     f"per Newton step, {r.get('pc_setups', '?')} preconditioner set-ups, "
+                     f"peak {mem:.0f} MB per rank (load {fmt(r.get('load_start'), 2)}-"
+                     f"{fmt(r.get('load_end'), 2)}).")
+    return lines
+
+
 def _column_effect(rows: dict) -> str:
     one, two = rows.get(("fs-mg", 1), {}), rows.get(("fs-mg", 2), {})
     both = sorted(set(one) & set(two), key=lambda k: one[k]["dofs"])
@@ -276,14 +301,17 @@ def plot(rows: dict, png: Path) -> Path:
     fig = Figure(figsize=(13, 4.0))
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 3)
-    for (stack, ranks), by in sorted(rows.items()):
-        pts = sorted(by.values(), key=lambda s: s["dofs"])
+    for k, ((stack, ranks), by) in enumerate(sorted(rows.items())):
+        pts = sorted((s for name, s in by.items() if name in SIZES), key=lambda s: s["dofs"])
         d = [s["dofs"] for s in pts]
-        style = dict(marker="o" if stack == "fs-mg" else "s",
+        style = dict(marker="o" if stack == "fs-mg" else "s", color=f"C{k}",
                      ls="-" if ranks == 2 else "--", label=f"{stack}, {ranks} rank(s)")
-        axes[0].plot(d, [s["step"] for s in pts], **style)
-        axes[1].plot(d, [s["linear"] for s in pts], **style)
-        axes[2].plot(d, [s["kb_per_dof"] for s in pts], **style)
+        paper = by.get(PAPER)
+        for ax, key in zip(axes, ("step", "linear", "kb_per_dof")):
+            ax.plot(d, [s[key] for s in pts], **style)
+            if paper is not None:
+                ax.plot([paper["dofs"]], [paper[key]], marker="*", ms=12, color=f"C{k}",
+                        ls="none", label=f"{stack}, paper mesh P")
     if rows:
         lo = min(s["dofs"] for by in rows.values() for s in by.values())
         hi = max(s["dofs"] for by in rows.values() for s in by.values())
@@ -347,6 +375,7 @@ def render(out: Path, results, doc: Path, png: Path) -> Path:
          "(log-log interpolation between the bracketing sizes); `solver.blocks: auto` takes "
          "it above `MG_CROSSOVER_DOFS` in skin_fenicsx/config.py." if x else
          "No crossover between the measured sizes on 2 ranks."), "",
+        *_whole_scene(out), "",
         "## One against two ranks", "", *_strong(rows), "",
         "## Beyond one machine (a projection, not a measurement)", "",
         *_projection(rows, figs), "",
