@@ -262,6 +262,25 @@ def _projection(rows: dict, figs: dict) -> list[str]:
     return lines
 
 
+def _direct_limit(rows: dict) -> str:
+    """Why the direct stack stops below the largest size: its memory, extrapolated."""
+    by = {k: v for k, v in rows.get(("fs-direct", 2), {}).items() if k in SIZES}
+    top = SIZES[-1]
+    if len(by) < 2 or top in by:
+        return ""
+    d = sorted(s["dofs"] for s in by.values())
+    mem = {s["dofs"]: s["mem_rank"] for s in by.values()}
+    e = fit_exponent(d[-2:], [mem[x] for x in d[-2:]])
+    mg_top = rows.get(("fs-mg", 2), {}).get(top)
+    if e is None or mg_top is None:
+        return ""
+    need = mem[d[-1]] * (mg_top["dofs"] / d[-1]) ** e
+    return (f"`fs-direct` did not run at {top}: its peak memory per rank on 2 ranks grew as "
+            f"dofs^{fmt(e, 3)} between the two largest sizes it ran, which extrapolates to "
+            f"{need / 1024:.0f} GB per rank at {mg_top['dofs']:,} dofs, against 24 GB for the "
+            "whole machine (and sparse direct fill grows faster than that asymptotically).")
+
+
 def _whole_scene(out: Path) -> list[str]:
     """The crossover check on a whole run: configs/full.yaml to 50 s with both stacks."""
     got = [(c, bench._load(Path(out) / "whole", c)) for c in WHOLE]
@@ -368,6 +387,9 @@ def render(out: Path, results, doc: Path, png: Path) -> Path:
         "step = assembly + preconditioner set-up + the rest of the solve (Krylov "
         "iterations).", "",
         "## Cases", "", _case_table(rows), "",
+        "Level 0 of G1 has an odd number of intervals in-plane (9), so `mg` has no coarser "
+        "level there and is MUMPS on the u block (with BoomerAMG on ϑ).  "
+        + _direct_limit(rows), "",
         "## Growth with size", "", *lines2, *lines1, "",
         "Targets (multigrid, 2 ranks, sizes from 10⁴ dofs up):", "", *_targets(figs), "",
         "## Crossover", "",
