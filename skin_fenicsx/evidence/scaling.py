@@ -385,7 +385,9 @@ def render(out: Path, results, doc: Path, png: Path) -> Path:
         "iterations and steps by the cost rule; Newton stops at the same per-field "
         "tolerances, so both give the same answer (tests/test_solvers.py).  Wall time per "
         "step = assembly + preconditioner set-up + the rest of the solve (Krylov "
-        "iterations).", "",
+        "iterations).  Why this smoother: GAMG, BoomerAMG and geometric multigrid with "
+        "point smoothers on the same displacement block, in "
+        "[ublock_candidates.md](ublock_candidates.md).", "",
         "## Cases", "", _case_table(rows), "",
         "Level 0 of G1 has an odd number of intervals in-plane (9), so `mg` has no coarser "
         "level there and is MUMPS on the u block (with BoomerAMG on ϑ).  "
