@@ -834,7 +834,8 @@ def _lattice_mesh(c: SimpleNamespace) -> bool:
 
 
 def _estimated_dofs(c: SimpleNamespace) -> int:
-    """Dofs of a box-grid scene: nodes of the lattice times the fields per node."""
+    """Dofs of a box-grid scene, estimated: nodes of the lattice (the y edge taken as
+    the x edge) times the fields per node."""
     m, f = c.mesh, 2 ** c.mesh.refine
     plane = (m.patch_cells + m.outer_cells) * f + 1
     depth = sum(layer.cells for layer in c.layers) * f + 1

@@ -213,15 +213,15 @@ class NewtonSolver:
         fem_petsc.assemble_matrix(A, self.J_form, bcs=self.bcs)
         A.assemble()
         self._timers[0] += _time.perf_counter() - t0
-        for obj in self._keep:  # preconditioners that need the operators (multigrid)
-            if hasattr(obj, "attach"):
-                obj.attach(snes.getKSP(), A, P)
         if self._fresh or not self.reuse:
             if self.reuse and not self.lag:
                 A.copy(P, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
             self._pc_setups += 1
             self._fresh = False
             self._cycle = [0.0, 0]
+            for obj in self._keep:  # multigrid: its levels go in at the first Jacobian
+                if hasattr(obj, "attach"):
+                    obj.attach(snes.getKSP(), A, P)
             if self._timed_setup:  # set up now, to time it apart from the solves
                 t0 = _time.perf_counter()
                 ksp = snes.getKSP()
