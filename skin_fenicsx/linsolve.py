@@ -30,7 +30,7 @@ Stacks (``solver.linear`` in a config):
   keeps BoomerAMG on the temperature block and puts geometric multigrid on the
   displacement block (:mod:`skin_fenicsx.multigrid`: nested lattice levels, Galerkin
   coarse operators, block-Jacobi smoothing over vertical node columns), temperature
-  first as with direct blocks; its iterations do not grow with the mesh
+  first as with direct blocks; its iterations grow little with the mesh
   (docs/scaling.md).  It needs a tensor-product mesh (hexahedra, or Kuhn tetrahedra).
 
 ``solver.ew`` switches on Eisenstat–Walker forcing terms for the Krylov stacks.  The

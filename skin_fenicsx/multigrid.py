@@ -17,8 +17,9 @@ down a column.  Point smoothers (Jacobi, SOR) do not reduce errors that are smoo
 the strong direction; the classical remedy for anisotropy in one direction is a line
 smoother along it.  Here each vertical column of nodes is one block of a block-Jacobi
 smoother (PCASM, no overlap, a sparse LU per column), accelerated by Chebyshev.  With
-full coarsening and this smoother the iteration counts do not grow with the level
-(docs/scaling.md).  The coarsest level is factorised by MUMPS.
+full coarsening and this smoother the iteration counts grow little with the level (24
+to 31 GMRES iterations per Newton step from 42,000 to 2.4 million dofs on 2 ranks,
+docs/scaling.md).  The coarsest level is factorised by MUMPS.
 """
 
 from __future__ import annotations
