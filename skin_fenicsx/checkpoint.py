@@ -1,9 +1,11 @@
 """Checkpoints of the solver state that survive a change of the number of ranks.
 
 Each P1 degree of freedom is keyed by the gmsh input index of its mesh node and its
-component (u_x, u_y, u_z, ϑ, and J̄ of the F-bar option on tetrahedra), each DG0 degree
-of freedom (J̄ of the F-bar option on hexahedra) by the input index of its cell, after
-all node keys; so a state saved on N ranks restores on M ranks.  Rank 0
+component (u_x, u_y, u_z, ϑ, J̄ of the F-bar option on tetrahedra, Θ and p of the mixed
+option), each DG0 degree of freedom (J̄ of the F-bar option on hexahedra) by the input
+index of its cell, after all node keys; the P2/Q2 displacement of the mixed option at
+the vertices like P1, elsewhere by a pair of node indices (edge or diagonal midpoint),
+after all the others; so a state saved on N ranks restores on M ranks.  Rank 0
 writes one ``.npz`` atomically (temporary name, then rename) beside a JSON record of
 the time stepper and of the state of every observer with a ``key`` (outputs so far,
 statistics, integrated quantities).  The damage integral Ω of a scene with
@@ -32,43 +34,53 @@ class CheckpointError(RuntimeError):
 
 
 class StateKeys:
-    """Partition-independent keys of the owned dofs of a (mixed) P1 (and DG0) space."""
+    """Partition-independent keys of the owned dofs of a (mixed) P1/P2 (and DG0) space."""
 
     def __init__(self, W):
         mesh = W.mesh
-        n_cells = mesh.topology.index_map(mesh.topology.dim).size_local + \
-            mesh.topology.index_map(mesh.topology.dim).num_ghosts
+        tdim = mesh.topology.dim
+        n_cells = mesh.topology.index_map(tdim).size_local + \
+            mesh.topology.index_map(tdim).num_ghosts
         geo_dofs = compat.adjacency_array(mesh.geometry.dofmap)[:n_cells]
         node_ids = np.asarray(mesh.geometry.input_global_indices, dtype=np.int64)
         n_owned = W.dofmap.index_map.size_local * W.dofmap.index_map_bs
         subspaces = self._components(W)
-        # one dof per cell: a DG0 component (keyed by cell); else P1 (keyed by node)
-        per_cell = [compat.adjacency_array(sp.dofmap.list).shape[1] == 1
-                    for sp, _, _ in subspaces]
-        ncomp = len(subspaces) - sum(per_cell)
-        ncell_comp = sum(per_cell)
+        cell_dofs = [compat.adjacency_array(sp.dofmap.list)[:n_cells] for sp, _, _ in subspaces]
+        # a component's kind by its dofs per cell: 1 DG0 (keyed by cell), as many as the
+        # cell's nodes P1 (by node), more P2 (vertex dofs by node, the others by node pair)
+        kinds = ["cell" if d.shape[1] == 1 else "node" if d.shape[1] == geo_dofs.shape[1]
+                 else "pair" for d in cell_dofs]
+        ncomp = len(subspaces) - kinds.count("cell")
         n_nodes = mesh.comm.allreduce(int(node_ids.max()) + 1 if node_ids.size else 0,
                                       op=MPI.MAX)
+        cell_ids = np.asarray(mesh.topology.original_cell_index, dtype=np.int64)[:n_cells]
+        n_cells_global = mesh.comm.allreduce(int(cell_ids.max()) + 1 if cell_ids.size else 0,
+                                             op=MPI.MAX)
+        pair_base = n_nodes * ncomp + n_cells_global * kinds.count("cell")
         keys = np.full(n_owned + W.dofmap.index_map.num_ghosts * W.dofmap.index_map_bs, -1,
                        dtype=np.int64)
-        comp = cell_comp = 0
-        for (space, bs, j), cellwise in zip(subspaces, per_cell):
-            cell_dofs = compat.adjacency_array(space.dofmap.list)[:n_cells]
+        comp = cell_comp = pair_comp = 0
+        for (space, bs, j), dofs, kind in zip(subspaces, cell_dofs, kinds):
             if bs > 1:  # a blocked (vector) space: dof = block * bs + j
-                cell_dofs = cell_dofs * bs + j
-            if cellwise:
-                cell_ids = np.asarray(mesh.topology.original_cell_index, dtype=np.int64)
-                keys[cell_dofs[:, 0]] = (n_nodes * ncomp + cell_ids[:n_cells] * ncell_comp
-                                         + cell_comp)
+                dofs = dofs * bs + j
+            if kind == "cell":
+                keys[dofs[:, 0]] = n_nodes * ncomp + cell_ids * kinds.count("cell") + cell_comp
                 cell_comp += 1
-            else:
-                keys[cell_dofs.ravel()] = node_ids[geo_dofs.ravel()] * ncomp + comp
-                comp += 1
+                continue
+            if kind == "pair":
+                vertex, pair = _degree2_keys(compat.cell_name(mesh), node_ids[geo_dofs],
+                                             dofs.shape[1], n_nodes)
+                n_pair = kinds.count("pair")
+                keys[dofs[:, ~vertex].ravel()] = pair_base + (pair * n_pair + pair_comp).ravel()
+                pair_comp += 1
+                dofs = dofs[:, vertex]
+            keys[dofs.ravel()] = node_ids[geo_dofs.ravel()] * ncomp + comp
+            comp += 1
         self.owned = np.arange(n_owned)
         self.keys = keys
         self.ncomp = ncomp
         if np.any(keys[:n_owned] < 0):
-            raise CheckpointError("not every dof of the state space is a P1 vertex dof "
+            raise CheckpointError("not every dof of the state space is a P1/P2 node dof "
                                   "or a DG0 cell dof")
 
     @staticmethod
@@ -87,6 +99,42 @@ class StateKeys:
             else:
                 out.append((Wi, 1, 0))
         return out
+
+
+def _degree2_keys(cell: str, cell_nodes, n_dofs: int, n: int):
+    """(is a vertex dof, node-pair key per cell and non-vertex dof) of the P2/Q2 element.
+
+    Every non-vertex dof of P2 (tetrahedra) and Q2 (hexahedra) sits at the midpoint of
+    a pair of the cell's vertices: of an edge, of a face diagonal, of a body diagonal.
+    Among the pairs with that midpoint (one edge; two diagonals of a face; four of the
+    cell) the one holding the smallest input node index gives the key a·n + b (n: the
+    global number of nodes), the same from every cell and partition.  The vertex dofs come
+    first, in the order of the cell's nodes (basix numbering).
+    """
+    import itertools
+
+    import basix
+
+    ctype = getattr(basix.CellType, cell)
+    points = basix.create_element(basix.ElementFamily.P, ctype, 2,
+                                  basix.LagrangeVariant.gll_warped).points
+    verts = basix.geometry(ctype)
+    nv = len(verts)
+    if points.shape[0] != n_dofs or not np.allclose(points[:nv], verts):
+        raise CheckpointError(f"the {cell} element with {n_dofs} dofs per cell is not P2/Q2")
+    pairs = np.array(list(itertools.combinations(range(nv), 2)))
+    mids = 0.5 * (verts[pairs[:, 0]] + verts[pairs[:, 1]])
+    out = np.zeros((len(cell_nodes), n_dofs - nv), dtype=np.int64)
+    for k, x in enumerate(points[nv:]):
+        cand = pairs[np.linalg.norm(mids - x, axis=1) < 1e-9]  # (m, 2) local vertex pairs
+        a, b = cell_nodes[:, cand[:, 0]], cell_nodes[:, cand[:, 1]]  # (cells, m)
+        lo, hi = np.minimum(a, b), np.maximum(a, b)
+        pick = np.argmin(lo, axis=1)
+        rows = np.arange(len(cell_nodes))
+        out[:, k] = lo[rows, pick] * n + hi[rows, pick]
+    vertex = np.zeros(n_dofs, dtype=bool)
+    vertex[:nv] = True
+    return vertex, out
 
 
 def _gather_group(keys: StateKeys, functions: dict, comm):

@@ -71,6 +71,15 @@ def mixed_element(elements):
     return ufl.MixedElement(list(elements))  # 0.5
 
 
+def element_degree(space) -> int:
+    """Polynomial degree of a function space's element."""
+    el = space.ufl_element()
+    if hasattr(el, "embedded_superdegree"):  # 0.9 (basix.ufl), and ufl's own in 0.5
+        deg = el.embedded_superdegree
+        return deg() if callable(deg) else int(deg)
+    return el.degree()
+
+
 def function_space(mesh, element):
     """Function space on ``mesh`` of a ufl/basix element."""
     if hasattr(dolfinx.fem, "functionspace"):  # 0.9

@@ -261,10 +261,13 @@ class Physics:
     metabolism: bool = param(True, help="metabolic heat supply")
     area_ratio: str = param("nanson", choices=("none", "nanson"),
                             help="area ratio of the cooling flux on the deformed top face")
-    volumetric: str = param("standard", choices=("standard", "fbar"),
+    volumetric: str = param("standard", choices=("standard", "fbar", "mixed"),
                             help="standard: Ψ(F); fbar: Ψ(F̄), F̄ = (J̄/J)^(1/3) F with J̄ an "
                                  "average of J (cell mean on hexahedra, nodal average on "
-                                 "tetrahedra), against volumetric locking as ν → 0.5")
+                                 "tetrahedra); mixed: three-field Hu–Washizu energy with "
+                                 "P2/Q2 displacement and P1/Q1 dilatation and pressure "
+                                 "(Taylor–Hood); fbar and mixed against volumetric locking "
+                                 "as ν → 0.5 (docs/stability.md)")
     lumped_capacity: bool = param(False,
                                   help="capacity term c_F ϑ̇ by the vertex rule (diagonal)")
     heat_quadrature: str = param("gauss", choices=("gauss", "vertex"),
@@ -384,7 +387,9 @@ class SolverSpec:
                                  "without a scene takes mumps",
                         help="linear solver stack (docs/performance.md)")
     quadrature_degree: int = param(2, check=Check(lambda v: 1 <= v <= 8, "must lie in 1..8"),
-                                   help="quadrature degree of the forms")
+                                   help="quadrature degree of the forms (4 when not given "
+                                        "with physics.volumetric: mixed, whose Q2/P2 "
+                                        "displacement needs at least 4)")
     rtol: float = param(1e-8, check=POSITIVE,
                         help="Newton: per field, relative to the first residual")
     atol_u: float = param(1e-8, unit="N", check=POSITIVE,
@@ -782,13 +787,23 @@ def _indenter(c: SimpleNamespace):
 
 def _physics(c: SimpleNamespace):
     """At least one of `physics.mechanics` and `physics.temperature`; `physics.volumetric:
-    fbar` needs mechanics; `physics.lumped_capacity` needs temperature."""
+    fbar` or `mixed` needs mechanics; `mixed` takes `solver.quadrature_degree` 4 unless
+    given, and refuses less; `physics.lumped_capacity` needs temperature."""
     p = c.physics
     if not (p.mechanics or p.temperature):
         _rule_fail(c, "physics", dict(c.raw.get("physics") or {}),
                    "at least one of mechanics and temperature must be on")
-    if p.volumetric == "fbar" and not p.mechanics:
-        _rule_fail(c, "physics.volumetric", p.volumetric, "F-bar needs physics.mechanics: true")
+    if p.volumetric in ("fbar", "mixed") and not p.mechanics:
+        _rule_fail(c, "physics.volumetric", p.volumetric,
+                   f"{p.volumetric} needs physics.mechanics: true")
+    if p.volumetric == "mixed":
+        given = (c.raw.get("solver") or {}).get("quadrature_degree")
+        if given is None:
+            c.solver.quadrature_degree = 4
+        elif c.solver.quadrature_degree < 4:
+            _rule_fail(c, "solver.quadrature_degree", given, "physics.volumetric: mixed has "
+                       "a Q2/P2 displacement, which needs degree 4 or more (2 leaves "
+                       "hourglass modes on hexahedra)")
     if p.lumped_capacity and not p.temperature:
         _rule_fail(c, "physics.lumped_capacity", True, "needs physics.temperature: true")
 
@@ -818,7 +833,7 @@ def _solver_stack(c: SimpleNamespace):
     temperature on, volumetric standard, mumps_blr 0, no lag_jacobian), mumps otherwise."""
     s, p = c.solver, c.physics
     if s.linear == "auto":
-        two_fields = p.mechanics and p.temperature and p.volumetric != "fbar"
+        two_fields = p.mechanics and p.temperature and p.volumetric == "standard"
         plain = s.mumps_blr == 0 and not s.lag_jacobian
         s.linear = "fieldsplit" if two_fields and plain else "mumps"
     if s.blocks == "auto":
@@ -844,15 +859,17 @@ def _estimated_dofs(c: SimpleNamespace) -> int:
 
 
 def _solver_compatible(c: SimpleNamespace):
-    """`solver.mumps_blr` > 0 needs reuse; F-bar needs the mumps stack; `solver.lag_jacobian`
-    needs mumps with reuse and neither ew nor mumps_blr; `solver.ew` needs a Krylov stack."""
+    """`solver.mumps_blr` > 0 needs reuse; F-bar and mixed need the mumps stack;
+    `solver.lag_jacobian` needs mumps with reuse and neither ew nor mumps_blr; `solver.ew`
+    needs a Krylov stack."""
     s = c.solver
     if s.mumps_blr > 0 and not s.reuse:
         _rule_fail(c, "solver.mumps_blr", s.mumps_blr, "approximate (BLR) factors need "
                    "solver.reuse: true, whose GMRES corrects them")
-    if c.physics.volumetric == "fbar" and s.linear != "mumps":
-        _rule_fail(c, "solver.linear", s.linear, "physics.volumetric: fbar needs the 'mumps' "
-                   "stack (the fieldsplit stack knows only the u and ϑ blocks)")
+    if c.physics.volumetric != "standard" and s.linear != "mumps":
+        _rule_fail(c, "solver.linear", s.linear, f"physics.volumetric: {c.physics.volumetric} "
+                   "needs the 'mumps' stack (the fieldsplit stack knows only the u and ϑ "
+                   "blocks)")
     if s.blocks == "mg" and not _lattice_mesh(c):
         _rule_fail(c, "solver.blocks", s.blocks, "multigrid needs the gmsh box grid "
                    "(mesh.cell_type: hexahedron, or tetrahedron with mesh.tetrahedra: kuhn, "

@@ -14,7 +14,8 @@ __all__ = [
     "entropy", "closed_form_piola", "cauchy_stress", "green_lagrange",
     "duhamel_flux", "pennes_supply", "metabolic_supply", "reference_supply",
     "thermoelastic_heating", "area_ratio", "newton_cooling_flux", "fbar", "fbar_stress",
-    "thermal_volume_change",
+    "thermal_volume_change", "shear_energy", "volumetric_energy", "thermal_energy",
+    "mixed_free_energy",
 ]
 
 
@@ -37,20 +38,61 @@ def kinematics(u):
     return F, ufl.det(F), F.T * F
 
 
+def shear_energy(F, mu):
+    """The μ-scaled part of Ψ (eq. 7), N/mm²: ½μ(F:F − 3 − 2 ln J) − (μ/3) ln²J.
+
+    With λ = κ − 2μ/3 the term ½λ ln²J of eq. 7 is ½κ ln²J − (μ/3) ln²J; this function
+    is what remains of the mechanical energy when the κ-scaled part
+    (:func:`volumetric_energy`) is taken out.  No term of it grows with κ.
+    """
+    J = ufl.det(F)
+    lnJ = ufl.ln(J)
+    d = F.ufl_shape[0]
+    return 0.5 * mu * (ufl.inner(F, F) - d - 2 * lnJ) - mu / 3 * lnJ**2
+
+
+def volumetric_energy(J, theta, kappa, alpha, theta0):
+    """The κ-scaled part of Ψ (eq. 7), N/mm²: κ[½ ln²J − 3α(ϑ − ϑ0) ln J / J].
+
+    The only part of the free energy whose stiffness grows without bound as ν → ½, and the
+    only part through which temperature and deformation are coupled.  ``J`` may be det F
+    or an independent dilatation field (:func:`mixed_free_energy`).
+    """
+    lnJ = ufl.ln(J)
+    return kappa * (0.5 * lnJ**2 - 3 * alpha * (theta - theta0) * lnJ / J)
+
+
+def thermal_energy(theta, c_F, theta0, xi0=0.0):
+    """The purely thermal part of Ψ (eq. 7): c_F[ϑ − ϑ0 − ϑ ln(ϑ/ϑ0)] − Ξ0(ϑ − ϑ0)."""
+    return c_F * (theta - theta0 - theta * ufl.ln(theta / theta0)) - xi0 * (theta - theta0)
+
+
 def free_energy(F, theta, lmbda, mu, alpha, c_F, theta0, xi0=0.0):
     """Helmholtz free energy Ψ(F, ϑ) per reference volume (eq. 7), N/mm².
 
     Ψ = ½λ ln²J + ½μ(F:F − 3 − 2 ln J) − 3ακ(ϑ − ϑ0) ln J / J
-        + c_F[ϑ − ϑ0 − ϑ ln(ϑ/ϑ0)] − Ξ0(ϑ − ϑ0)
+        + c_F[ϑ − ϑ0 − ϑ ln(ϑ/ϑ0)] − Ξ0(ϑ − ϑ0),
+
+    assembled as :func:`shear_energy` + :func:`volumetric_energy` + :func:`thermal_energy`.
     """
-    J = ufl.det(F)
-    lnJ = ufl.ln(J)
     kappa = bulk_modulus(lmbda, mu)
-    d = F.ufl_shape[0]
-    return (0.5 * lmbda * lnJ**2 + 0.5 * mu * (ufl.inner(F, F) - d - 2 * lnJ)
-            - 3 * alpha * kappa * (theta - theta0) * lnJ / J
-            + c_F * (theta - theta0 - theta * ufl.ln(theta / theta0))
-            - xi0 * (theta - theta0))
+    return (shear_energy(F, mu) + volumetric_energy(ufl.det(F), theta, kappa, alpha, theta0)
+            + thermal_energy(theta, c_F, theta0, xi0))
+
+
+def mixed_free_energy(F, Theta, p, theta, lmbda, mu, alpha, c_F, theta0, xi0=0.0):
+    """The three-field (Hu–Washizu) energy density Π(F, Θ, p, ϑ), N/mm².
+
+    Π = Ψ_μ(F) + Ψ_κ(Θ, ϑ) + p (J − Θ) + Ψ_ϑ(ϑ), with the dilatation Θ and the pressure p
+    independent fields.  Stationarity in p gives Θ = J, and then Π = Ψ(F, ϑ) of eq. 7;
+    stationarity in Θ gives p = ∂Ψ_κ/∂Θ.  Discretised with Θ and p one degree below u
+    (Taylor–Hood), near-incompressibility is imposed weakly and the P2/Q2 displacement does
+    not lock as ν → ½.  ``F``, ``Theta`` and ``p`` should be ``ufl.variable`` s for the
+    derivatives.
+    """
+    kappa = bulk_modulus(lmbda, mu)
+    return (shear_energy(F, mu) + volumetric_energy(Theta, theta, kappa, alpha, theta0)
+            + p * (ufl.det(F) - Theta) + thermal_energy(theta, c_F, theta0, xi0))
 
 
 def piola_stress(F, theta, lmbda, mu, alpha, c_F, theta0):

@@ -161,6 +161,13 @@ class FieldWriter:
         compat.write_meshtags(self.file, problem.geometry.cell_tags, mesh)
         T = problem.temperature()
         self.T_C = fem.Function(T.function_space, name="temperature_C") if T is not None else None
+        u = problem.displacement()
+        # XDMF takes fields of the mesh's degree: a P2/Q2 u (mixed option) is written at
+        # the nodes, interpolated into P1/Q1
+        self.u_nodes = None
+        if u is not None and compat.element_degree(u.function_space) > 1:
+            el = compat.lagrange_element(compat.cell_name(mesh), 1, shape=(3,))
+            self.u_nodes = fem.Function(compat.function_space(mesh, el), name="displacement")
         omega = getattr(problem, "omega", None)  # the damage Ω, written as log10 Ω
         self.log_omega = fem.Function(omega.function_space, name="log10_omega") \
             if omega is not None else None
@@ -237,6 +244,9 @@ class FieldWriter:
     def write(self, t: float, cells: dict | None = None) -> None:
         """Append the fields at time t (``cells``: current :meth:`cell_values`, if known)."""
         u = self.problem.displacement()
+        if u is not None and self.u_nodes is not None:
+            self.u_nodes.interpolate(u)
+            u = self.u_nodes
         if u is not None:
             self.file.write_function(u, t)
         T = self.problem.temperature()

@@ -10,7 +10,7 @@ averaged volume change J̄ (DG0 on hexahedra, P1 on tetrahedra; see weakform.py)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import ufl
@@ -23,7 +23,8 @@ from .config import Config, Indenter
 from .damage import model_from_config, perfusion_factor, ufl_rate
 from .geometry import FACETS, Geometry
 from .timescheme import bdf_coefficients
-from .weakform import BDF2Rate, FBarFields, Material, coupled_residual, vertex_measure
+from .weakform import (BDF2Rate, FBarFields, Material, MixedFields, coupled_residual,
+                       vertex_measure)
 
 __all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
 
@@ -48,7 +49,9 @@ def patch_temperature(ind: Indenter, t: float) -> float:
 class _Fields:
     u_space: object | None  # (sub)space of u in W, None without mechanics
     T_space: object | None
-    J_space: object | None = None  # J̄ of physics.volumetric: fbar, else None
+    #: sub-space index of each field after u (and ϑ): {"Jbar"} (F-bar), {"Theta", "p"}
+    #: (mixed), {} otherwise
+    extra: dict = field(default_factory=dict)
 
 
 class SkinProblem:
@@ -60,28 +63,7 @@ class SkinProblem:
         self.mesh = mesh
         ph = cfg.physics
         self.switches = ph
-        cell = compat.cell_name(mesh)
-        el_u = compat.lagrange_element(cell, 1, shape=(3,))
-        el_T = compat.lagrange_element(cell, 1)
-        self._fbar = ph.mechanics and ph.volumetric == "fbar"
-        if self._fbar:  # J̄ after u (and ϑ): cell means on hexahedra, nodal on tetrahedra
-            self._J_cellwise = cell == "hexahedron"
-            el_J = compat.lagrange_element(cell, 0, family="DG") if self._J_cellwise else el_T
-            els = [el_u, el_T, el_J] if ph.temperature else [el_u, el_J]
-            self.W = compat.function_space(mesh, compat.mixed_element(els))
-            n = len(els)
-            self.fields = _Fields(self.W.sub(0), self.W.sub(1) if n == 3 else None,
-                                  self.W.sub(n - 1))
-        elif ph.mechanics and ph.temperature:
-            self.W = compat.function_space(mesh, compat.mixed_element([el_u, el_T]))
-            self.fields = _Fields(self.W.sub(0), self.W.sub(1))
-        elif ph.mechanics:
-            self.W = compat.function_space(mesh, el_u)
-            self.fields = _Fields(self.W, None)
-        else:
-            self.W = compat.function_space(mesh, el_T)
-            self.fields = _Fields(None, self.W)
-
+        self._spaces(ph, compat.cell_name(mesh))
         self.w = fem.Function(self.W, name="state")
         self.w_n = fem.Function(self.W, name="state_n")
         self.w_nm1 = fem.Function(self.W, name="state_nm1")  # predictor, BDF2
@@ -116,6 +98,32 @@ class SkinProblem:
         self.initialise()
 
     # ------------------------------------------------------------------ set-up
+    def _spaces(self, ph, cell: str):
+        """The state space W and its fields: u (P1/Q1; P2/Q2 with the mixed option), ϑ
+        (P1/Q1), then J̄ of F-bar or the dilatation Θ and pressure p of the mixed option."""
+        self._fbar = ph.mechanics and ph.volumetric == "fbar"
+        self._mixed = ph.mechanics and ph.volumetric == "mixed"
+        el_u = compat.lagrange_element(cell, 2 if self._mixed else 1, shape=(3,))
+        el_T = compat.lagrange_element(cell, 1)
+        extra = []  # (name, element) of the fields after u (and ϑ)
+        if self._fbar:  # J̄: cell means on hexahedra, nodal on tetrahedra
+            self._J_cellwise = cell == "hexahedron"
+            extra = [("Jbar", compat.lagrange_element(cell, 0, family="DG")
+                      if self._J_cellwise else el_T)]
+        elif self._mixed:
+            extra = [("Theta", el_T), ("p", el_T)]
+        els = ([el_u] if ph.mechanics else []) + ([el_T] if ph.temperature else [])
+        els += [el for _, el in extra]
+        self.W = compat.function_space(self.mesh, els[0] if len(els) == 1
+                                       else compat.mixed_element(els))
+        if len(els) == 1:
+            self.fields = _Fields(self.W if ph.mechanics else None,
+                                  None if ph.mechanics else self.W)
+            return
+        n_main = len(els) - len(extra)
+        self.fields = _Fields(self.W.sub(0), self.W.sub(1) if n_main == 2 else None,
+                              {name: n_main + i for i, (name, _) in enumerate(extra)})
+
     def _material(self) -> Material:
         mesh, cfg = self.mesh, self.cfg
         V0 = compat.function_space(
@@ -168,13 +176,19 @@ class SkinProblem:
         zero_u = fem.Constant(self.mesh, PETSc.ScalarType((0.0, 0.0, 0.0)))
         theta0 = self.material.theta0
         self._jbar = None
-        if self._fbar:
+        if self._fbar or self._mixed:
             parts, parts_n, tests = (ufl.split(self.w), ufl.split(self.w_n),
                                      ufl.TestFunctions(self.W))
-            scale = max(layer.E / (2 * (1 + layer.nu)) for layer in self.cfg.layers)
-            self._jbar = FBarFields(parts[-1], parts_n[-1], tests[-1],
-                                    self.dx if self._J_cellwise else vertex_measure(self.dx),
-                                    fem.Constant(self.mesh, PETSc.ScalarType(scale)))
+            scale = fem.Constant(self.mesh, PETSc.ScalarType(
+                max(layer.E / (2 * (1 + layer.nu)) for layer in self.cfg.layers)))
+            if self._fbar:
+                self._jbar = FBarFields(parts[-1], parts_n[-1], tests[-1],
+                                        self.dx if self._J_cellwise else vertex_measure(self.dx),
+                                        scale)
+            else:
+                i = self.fields.extra["Theta"]
+                self._jbar = MixedFields(parts[i], parts_n[i], parts[i + 1], tests[i],
+                                         tests[i + 1], scale, ufl.split(self.w_nm1)[i])
             if ph.temperature:
                 return parts[0], parts[1], parts_n[0], parts_n[1], tests[0], tests[1]
             return parts[0], theta0, parts_n[0], theta0, tests[0], None
@@ -194,7 +208,9 @@ class SkinProblem:
         ph = self.cfg.physics
         zero_u = fem.Constant(self.mesh, PETSc.ScalarType((0.0, 0.0, 0.0)))
         if ph.mechanics and ph.temperature:
-            u_nm1, T_nm1 = ufl.split(self.w_nm1)
+            u_nm1, T_nm1 = ufl.split(self.w_nm1)[:2]
+        elif self._mixed:
+            u_nm1, T_nm1 = ufl.split(self.w_nm1)[0], self.material.theta0
         elif ph.mechanics:
             u_nm1, T_nm1 = self.w_nm1, self.material.theta0
         else:
@@ -263,14 +279,17 @@ class SkinProblem:
 
     # ------------------------------------------------------------------- state
     def initialise(self):
-        """u = 0, ϑ = T_initial (default ϑ_core) everywhere (and J̄ consistent with both)."""
-        J_bar0 = self._initial_J_bar() if self.fields.J_space is not None else None
+        """u = 0, ϑ = T_initial (default ϑ_core) everywhere (and J̄ consistent with both;
+        Θ = 1, p = 0 with the mixed option)."""
+        J_bar0 = self._initial_J_bar() if "Jbar" in self.fields.extra else None
         for f in self.history():
             f.x.array[:] = 0.0
             if self.fields.T_space is not None:
                 self._T_dofs_set(f, self.cfg.T_initial)
             if J_bar0 is not None:
                 f.x.array[self._maps["Jbar"]] = J_bar0
+            if "Theta" in self._maps:  # Θ = J = 1 of u = 0 (p = 0)
+                f.x.array[self._maps["Theta"]] = 1.0
             f.x.scatter_forward()
 
     def history(self) -> list:
@@ -358,12 +377,14 @@ class SkinProblem:
 
     # --------------------------------------------------------------- accessors
     def _collapse(self):
-        """Collapsed spaces of u, ϑ (and J̄) with their dof maps into W (built once)."""
+        """Collapsed spaces of u, ϑ (and J̄, or Θ and p) with their dof maps into W (built
+        once)."""
         self._maps, self._out = {}, {}
-        n_sub = self.W.num_sub_spaces
+        names = {"u": "displacement", "T": "temperature_K", "Jbar": "J_bar",
+                 "Theta": "dilatation", "p": "pressure_scaled"}
         for name, sub_index, space in (("u", 0, self.fields.u_space),
                                        ("T", 1, self.fields.T_space),
-                                       ("Jbar", n_sub - 1, self.fields.J_space)):
+                                       *((k, i, i) for k, i in self.fields.extra.items())):
             if space is None:
                 continue
             if space is self.W:
@@ -371,8 +392,7 @@ class SkinProblem:
             else:
                 V, dofs = compat.collapse(self.W, sub_index)
             self._maps[name] = np.asarray(dofs, dtype=np.int32)
-            self._out[name] = fem.Function(V, name={"u": "displacement", "T": "temperature_K",
-                                                    "Jbar": "J_bar"}[name])
+            self._out[name] = fem.Function(V, name=names[name])
 
     def _extract(self, name, values=None):
         if name not in self._out:
@@ -403,14 +423,15 @@ class SkinProblem:
     def field_blocks(self):
         """{field name: local owned dof indices in W}, for blockwise residual norms.
 
-        The J̄ rows of the F-bar option (a kinematic constraint scaled to stiffness) are
-        tested together with the displacement rows, in block ``u``.
+        The J̄ rows of the F-bar option (a kinematic constraint scaled to stiffness), and the
+        Θ and p rows of the mixed option, are tested together with the displacement rows,
+        in block ``u``.
         """
         n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
-        out = {k: m[m < n_owned] for k, m in self._maps.items() if k != "Jbar"}
-        if "Jbar" in self._maps:
-            jb = self._maps["Jbar"]
-            out["u"] = np.sort(np.concatenate([out["u"], jb[jb < n_owned]]))
+        out = {k: m[m < n_owned] for k, m in self._maps.items() if k in ("u", "T")}
+        extra = [self._maps[k] for k in self.fields.extra]
+        if extra:
+            out["u"] = np.sort(np.concatenate([out["u"]] + [m[m < n_owned] for m in extra]))
         return out
 
     def punch_force(self) -> float | None:

@@ -3,7 +3,7 @@
 Backward Euler in time.  The same function serves the scenes and the manufactured-
 solution tests, which add a body force and an extra heat supply.
 
-Two options of the discretisation (``physics`` in a config, see docs/stability.md):
+Options of the discretisation (``physics`` in a config, see docs/stability.md):
 
 * ``volumetric: fbar``: the free energy is evaluated at F̄ = (Ĵ/J)^(1/3) F with
   Ĵ = J̄ J_ϑ, where J_ϑ = exp(3α(ϑ − ϑ0)) is the thermal volume change and J̄, an extra
@@ -21,6 +21,14 @@ Two options of the discretisation (``physics`` in a config, see docs/stability.m
   work of σ̄ = σ(F̄) pulled back (F-bar method); its tangent, like every tangent here,
   is ``ufl.derivative`` of the residual, so Newton stays exact.  The thermoelastic
   heating is −ϑ ∂²Ψ/∂ϑ∂F̄ : dF̄/dt (derivative at fixed F̄).
+* ``volumetric: mixed``: the three-field (Hu–Washizu) energy Π = Ψ_μ(F) + Ψ_κ(Θ, ϑ) +
+  p (J − Θ) + Ψ_ϑ(ϑ) of :func:`constitutive.mixed_free_energy`, with the dilatation Θ
+  and the pressure p fields of the state, one degree below the P2/Q2 displacement
+  (Taylor–Hood).  The residual is the gradient of ∫ Π (momentum, ∫ ∂Π/∂Θ δΘ,
+  ∫ (J − Θ) δp), so the tangent is symmetric; the pair is inf-sup stable and does not
+  lock as ν -> 0.5.
+  The thermal expansion and the thermoelastic heating enter through Ψ_κ(Θ, ϑ) only
+  (H_e = −ϑ ∂²Π/∂ϑ∂Θ Θ̇).
 * ``heat_quadrature: vertex``: every term of the heat equation but the thermoelastic
   heating (capacity, conduction, perfusion, metabolic heat, Newton cooling) by the vertex
   rule.  On an axis-aligned box the vertex-rule conduction matrix of Q1 couples a node
@@ -48,7 +56,7 @@ import ufl
 from . import constitutive as cm
 from .config import Physics
 
-__all__ = ["Material", "Switches", "FBarFields", "BDF2Rate", "vertex_measure",
+__all__ = ["Material", "Switches", "FBarFields", "MixedFields", "BDF2Rate", "vertex_measure",
            "coupled_residual"]
 
 #: Reference-cell volumes (basix reference cells) for the vertex rule.
@@ -130,6 +138,24 @@ class FBarFields:
     scale: Any = 1.0
 
 
+@dataclass(frozen=True)
+class MixedFields:
+    """The mixed option's fields: the dilatation Θ (now, last step, two steps back for
+    BDF2), the scaled pressure p̃ = p / ``scale`` and their test functions.
+
+    ``scale`` (N/mm², the largest shear modulus of the scene) makes p̃ dimensionless like
+    Θ, so that the rows of the constraint ∫ (J − Θ) δp carry the stiffness scale of the
+    momentum rows and the tangent stays symmetric (p = scale · p̃ is a change of unknown).
+    """
+    Theta: Any
+    Theta_n: Any
+    p: Any
+    q_Theta: Any
+    q_p: Any
+    scale: Any = 1.0
+    Theta_nm1: Any = None
+
+
 def vertex_measure(measure):
     """``measure`` (a cell or facet measure, same domain, subdomain and data) with the
     vertex rule.
@@ -154,7 +180,8 @@ def vertex_measure(measure):
 
 def _stresses(F, J_theta_of, th, mat: Material, volumetric: str, fbar):
     """(F_m, P_m, P): the gradient the energy sees, its stress, and the stress of the
-    momentum balance (standard: all F and P; F-bar: Ψ(F̄) and its pull to F)."""
+    momentum balance (standard: all F and P; F-bar: Ψ(F̄) and its pull to F; mixed: F,
+    and P = ∂Π/∂F of the three-field energy, with P_m the dilatation stress ∂Π/∂Θ)."""
     lmbda, mu = cm.lame_parameters(mat.E, mat.nu)
     if volumetric == "fbar":
         if fbar is None:
@@ -165,10 +192,18 @@ def _stresses(F, J_theta_of, th, mat: Material, volumetric: str, fbar):
         F_m = ufl.variable(cm.fbar(F, J_hat))
         P_m = cm.piola_stress(F_m, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
         return F_m, P_m, cm.fbar_stress(P_m, F, J_hat)  # in equilibrium: ∫ P : Grad δu = 0
+    if volumetric == "mixed":
+        if not isinstance(fbar, MixedFields):
+            raise ValueError("volumetric = 'mixed' needs Θ and p (fbar=MixedFields(...))")
+        Theta = ufl.variable(fbar.Theta)
+        Pi = cm.mixed_free_energy(F, Theta, fbar.scale * fbar.p, th, lmbda, mu, mat.alpha,
+                                  mat.c_F, mat.theta0)
+        return Theta, ufl.diff(Pi, Theta), ufl.diff(Pi, F)
     if volumetric == "standard":
         P = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
         return F, P, P
-    raise ValueError(f"volumetric formulation {volumetric!r} is not 'standard' or 'fbar'")
+    raise ValueError(f"volumetric formulation {volumetric!r} is not 'standard', 'fbar' or "
+                     "'mixed'")
 
 
 def _heat_sources(form, th, J, s, dx, mat: Material, sw: Switches, heating: dict):
@@ -187,26 +222,34 @@ def _heat_sources(form, th, J, s, dx, mat: Material, sw: Switches, heating: dict
 
 def _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat, volumetric, fbar,
                    heating: dict):
-    """Add ∫ H_e s, the thermoelastic heating of the rate (F_m − F_m,n)/Δt."""
-    F_n = ufl.Identity(len(u)) + ufl.grad(u_n)
-    if volumetric == "fbar":
-        J_theta_n = cm.thermal_volume_change(theta_n, mat.alpha, mat.theta0)
-        F_n = cm.fbar(F_n, fbar.J_bar_n * J_theta_n)
-    F_nm1 = ufl.Identity(len(u)) + ufl.grad(dt.u_nm1) if isinstance(dt, BDF2Rate) else None
-    H_e = cm.thermoelastic_heating(P_m, th, _rate(dt, F_m, F_n, F_nm1))
+    """Add ∫ H_e s, the thermoelastic heating of the rate (F_m − F_m,n)/Δt (mixed: of the
+    dilatation rate Θ̇, the only rate the temperature-dependent part of Π sees)."""
+    bdf2 = isinstance(dt, BDF2Rate)
+    if volumetric == "mixed":  # F_m = Θ, P_m = ∂Π/∂Θ
+        H_e = -th * ufl.diff(P_m, th) * _rate(dt, fbar.Theta, fbar.Theta_n, fbar.Theta_nm1)
+    else:
+        F_n = ufl.Identity(len(u)) + ufl.grad(u_n)
+        if volumetric == "fbar":
+            J_theta_n = cm.thermal_volume_change(theta_n, mat.alpha, mat.theta0)
+            F_n = cm.fbar(F_n, fbar.J_bar_n * J_theta_n)
+        F_nm1 = ufl.Identity(len(u)) + ufl.grad(dt.u_nm1) if bdf2 else None
+        H_e = cm.thermoelastic_heating(P_m, th, _rate(dt, F_m, F_n, F_nm1))
     heating["thermoelastic"] = -H_e
     return form + H_e * s * dx
 
 
-def _momentum(form, P, v, dx, body_force, J_mech, fbar, volumetric: str):
-    """Add ∫ P : Grad δu − ∫ b · δu, and with F-bar the J̄ equation (J̄ = an average of
-    the mechanical volume change J/J_ϑ: cell mean or nodal)."""
+def _momentum(form, P, v, dx, body_force, J_mech, fbar, volumetric: str, P_m=None, J=None):
+    """Add ∫ P : Grad δu − ∫ b · δu; with F-bar the J̄ equation (J̄ = an average of the
+    mechanical volume change J/J_ϑ: cell mean or nodal); mixed: the Θ and p equations,
+    ∫ ∂Π/∂Θ δΘ = 0 and ∫ (J − Θ) δp = 0 (scaled as p̃)."""
     form += ufl.inner(P, ufl.grad(v)) * dx
     if body_force is not None:
         form -= ufl.inner(body_force, v) * dx
     if volumetric == "fbar":
         k = fbar.scale
         form += k * fbar.J_bar * fbar.r * fbar.dx - k * J_mech * fbar.r * dx
+    if volumetric == "mixed":
+        form += P_m * fbar.q_Theta * dx + fbar.scale * (J - fbar.Theta) * fbar.q_p * dx
     return form
 
 
@@ -244,7 +287,8 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
         Manufactured-solution data: body force, heat supply per reference volume,
         outward referential flux on ``ds_flux``.
     fbar
-        J̄ when ``sw.volumetric`` is ``"fbar"``.
+        J̄ when ``sw.volumetric`` is ``"fbar"`` (:class:`FBarFields`), Θ and p when it is
+        ``"mixed"`` (:class:`MixedFields`).
 
     Returns
     -------
@@ -254,14 +298,14 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     F, J, C = cm.kinematics(u)
     th = ufl.variable(theta)
     volumetric = getattr(sw, "volumetric", "standard")
-    if volumetric == "fbar" and isinstance(dt, BDF2Rate):
+    if volumetric == "fbar" and isinstance(dt, BDF2Rate):  # (mixed: Θ has its history)
         raise ValueError("BDF2 is not available with the F-bar option (J̄ has no history)")
     J_theta = cm.thermal_volume_change(theta, mat.alpha, mat.theta0)
     F_m, P_m, P = _stresses(F, J_theta, th, mat, volumetric, fbar)
     form = 0
     heating = {}  # volumetric terms of R_ϑ that may drive ϑ outside its data's range
     if v is not None:
-        form = _momentum(form, P, v, dx, body_force, J / J_theta, fbar, volumetric)
+        form = _momentum(form, P, v, dx, body_force, J / J_theta, fbar, volumetric, P_m, J)
     if s is not None:
         Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
         vertex = getattr(sw, "heat_quadrature", "gauss") == "vertex"
@@ -279,6 +323,8 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
                        sigma=cm.cauchy_stress(P, F), E=cm.green_lagrange(F))
     if volumetric == "fbar":
         diagnostics["J_bar"] = fbar.J_bar
+    if volumetric == "mixed":
+        diagnostics["pressure"] = fbar.scale * fbar.p
     # Per reference volume, positive = heating; perfusion and cooling only pull ϑ towards
     # ϑ_art and ϑ_ext, so they cannot take it outside the range of the data.
     diagnostics["heating"] = heating

@@ -165,6 +165,7 @@ class Case(NamedTuple):
 
 
 _FBAR = {"volumetric": "fbar"}
+_MIXED = {"volumetric": "mixed"}
 _SHOCK_TIME = {"dt_max": 2.5, "dt_initial": 2.5}
 _DROP = dict(indenter={"depth": 0.0}, surface={"T_ext": 37.0})
 
@@ -182,6 +183,17 @@ CASES: tuple[Case, ...] = (
          False),
     Case("depth5-fbar", "indentation 5 mm, F-bar",
          lambda d: with_sections(d, indenter={"depth": 5.0}, physics=_FBAR), False),
+    Case("nu0.48-mixed", "ν = 0.48, mixed", lambda d: with_sections(d, physics=_MIXED), False),
+    Case("nu0.49-mixed", "ν = 0.49, mixed",
+         lambda d: with_sections(all_layers(d, nu=0.49), physics=_MIXED), False),
+    Case("nu0.499-mixed", "ν = 0.499, mixed",
+         lambda d: with_sections(all_layers(d, nu=0.499), physics=_MIXED), False),
+    Case("nu0.4999-mixed", "ν = 0.4999, mixed",
+         lambda d: with_sections(all_layers(d, nu=0.4999), physics=_MIXED), False),
+    Case("depth4-mixed", "indentation 4 mm, mixed",
+         lambda d: with_sections(d, indenter={"depth": 4.0}, physics=_MIXED), False),
+    Case("depth5-mixed", "indentation 5 mm, mixed",
+         lambda d: with_sections(d, indenter={"depth": 5.0}, physics=_MIXED), False),
     Case("dt25", "one 25 s step per stage",
          lambda d: with_sections(d, time={"dt_max": 25.0, "dt_initial": 25.0}), True),
     Case("shock-dt2.5", "90 °C shock on the 0.02 mm SC, Δt = 2.5 s",
@@ -265,6 +277,8 @@ class Plan:
     lock_levels: dict = field(default_factory=lambda: {"hexahedron": (1, 2, 4),
                                                        "tetrahedron": (1, 2, 3)})
     lock_reference: tuple = ("hexahedron", "fbar", 6)
+    #: locking study: the formulations compared
+    lock_volumetric: tuple[str, ...] = ("standard", "fbar", "mixed")
     #: shock study: constant time steps (s) and the end time (s)
     shock_dt: tuple[float, ...] = SHOCK_DT
     shock_t_end: float = 5.0
@@ -671,7 +685,7 @@ def punch_scene(nu: float, volumetric: str, k: int, cell: str = "hexahedron") ->
     nu
         Poisson's ratio.
     volumetric
-        ``standard`` or ``fbar``.
+        ``standard``, ``fbar`` or ``mixed``.
     k
         Mesh level: 2k cells through the layer and across the punch, 3k outside it.
     cell
@@ -750,7 +764,7 @@ def run_locking(plan: Plan = FULL, on_run=None) -> dict:
     out["reference"]["force"] = {str(nu): refs[nu]["force"] for nu in LOCK_NU}
     out["reference"]["dofs"] = refs[LOCK_NU[0]]["dofs"]
     runs = [(cell, nu, vol, k) for cell, ks in plan.lock_levels.items() for nu in LOCK_NU
-            for vol in ("standard", "fbar") for k in ks]
+            for vol in plan.lock_volumetric for k in ks]
     for cell, nu, vol, k in runs:
         r = punch_force(punch_scene(nu, vol, k, cell))
         err = punch_force_error(r["force"], refs[nu]["force"])

@@ -107,8 +107,10 @@ def _locking_findings(lock: dict) -> list[str]:
 
     return [f"- Locking ({cell}, level k = {k}): punch-force error at ν = 0.4999 "
             f"{err(cell, 0.4999, 'standard', k):+.0f} % standard, "
-            f"{err(cell, 0.4999, 'fbar', k):+.0f} % F-bar (at ν = 0.3: "
-            f"{err(cell, 0.3, 'standard', k):+.0f} % and {err(cell, 0.3, 'fbar', k):+.0f} %)."
+            f"{err(cell, 0.4999, 'fbar', k):+.0f} % F-bar, "
+            f"{err(cell, 0.4999, 'mixed', k):+.1f} % mixed (at ν = 0.3: "
+            f"{err(cell, 0.3, 'standard', k):+.0f} %, {err(cell, 0.3, 'fbar', k):+.0f} % and "
+            f"{err(cell, 0.3, 'mixed', k):+.1f} %)."
             for cell, k in ((c, _finding_level(lock, c)) for c in ("hexahedron", "tetrahedron"))]
 
 
@@ -272,14 +274,14 @@ def _locking_section(lock: dict) -> list[str]:
     rows = []
     for cell in ("hexahedron", "tetrahedron"):
         for nu in LOCK_NU:
-            for vol in ("standard", "fbar"):
+            for vol in dict.fromkeys(r["volumetric"] for r in lock["rows"]):
                 got = {r["k"]: r for r in lock["rows"] if (r["cell"], r["nu"],
                                                            r["volumetric"]) == (cell, nu, vol)}
                 if got:
                     rows.append([cell, str(nu), f"{ref['force'][str(nu)]:.4g}", vol] + [
                         f"{got[k]['force']:.4g} ({100 * got[k]['rel_error']:+.0f} %)"
                         if k in got else "" for k in levels])
-    return ["## Volumetric locking: standard against F-bar", "",
+    return ["## Volumetric locking: standard, F-bar and mixed", "",
             "One layer (E = 1 N/mm²) of 1 mm, a 2 × 2 mm quarter block, a rigid "
             "1 × 1 mm punch (quarter) pressed 0.15 mm, sides confined, bottom fixed, "
             f"mechanics only (`punch_scene` in {_MODULE}). Mesh level k: 2k cells "
