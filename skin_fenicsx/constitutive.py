@@ -39,27 +39,26 @@ def kinematics(u):
 
 
 def shear_energy(F, mu):
-    """The μ-scaled part of Ψ (eq. 7), N/mm²: ½μ(F:F − 3 − 2 ln J) − (μ/3) ln²J.
+    """The μ-scaled part of Ψ (eq. 7), N/mm²: ½μ(F:F − 3 − 2 ln J).
 
-    With λ = κ − 2μ/3 the term ½λ ln²J of eq. 7 is ½κ ln²J − (μ/3) ln²J; this function
-    is what remains of the mechanical energy when the κ-scaled part
-    (:func:`volumetric_energy`) is taken out.  No term of it grows with κ.
+    What remains of the mechanical energy when the λ- and κ-scaled part
+    (:func:`volumetric_energy`) is taken out: no term of it grows as ν → ½, and it grows
+    without bound as J → 0 by itself (the split leaves each part bounded below).
     """
     J = ufl.det(F)
-    lnJ = ufl.ln(J)
     d = F.ufl_shape[0]
-    return 0.5 * mu * (ufl.inner(F, F) - d - 2 * lnJ) - mu / 3 * lnJ**2
+    return 0.5 * mu * (ufl.inner(F, F) - d - 2 * ufl.ln(J))
 
 
-def volumetric_energy(J, theta, kappa, alpha, theta0):
-    """The κ-scaled part of Ψ (eq. 7), N/mm²: κ[½ ln²J − 3α(ϑ − ϑ0) ln J / J].
+def volumetric_energy(J, theta, lmbda, kappa, alpha, theta0):
+    """The λ- and κ-scaled part of Ψ (eq. 7), N/mm²: ½λ ln²J − 3ακ(ϑ − ϑ0) ln J / J.
 
     The only part of the free energy whose stiffness grows without bound as ν → ½, and the
     only part through which temperature and deformation are coupled.  ``J`` may be det F
     or an independent dilatation field (:func:`mixed_free_energy`).
     """
     lnJ = ufl.ln(J)
-    return kappa * (0.5 * lnJ**2 - 3 * alpha * (theta - theta0) * lnJ / J)
+    return 0.5 * lmbda * lnJ**2 - 3 * alpha * kappa * (theta - theta0) * lnJ / J
 
 
 def thermal_energy(theta, c_F, theta0, xi0=0.0):
@@ -76,22 +75,23 @@ def free_energy(F, theta, lmbda, mu, alpha, c_F, theta0, xi0=0.0):
     assembled as :func:`shear_energy` + :func:`volumetric_energy` + :func:`thermal_energy`.
     """
     kappa = bulk_modulus(lmbda, mu)
-    return (shear_energy(F, mu) + volumetric_energy(ufl.det(F), theta, kappa, alpha, theta0)
+    return (shear_energy(F, mu)
+            + volumetric_energy(ufl.det(F), theta, lmbda, kappa, alpha, theta0)
             + thermal_energy(theta, c_F, theta0, xi0))
 
 
 def mixed_free_energy(F, Theta, p, theta, lmbda, mu, alpha, c_F, theta0, xi0=0.0):
     """The three-field (Hu–Washizu) energy density Π(F, Θ, p, ϑ), N/mm².
 
-    Π = Ψ_μ(F) + Ψ_κ(Θ, ϑ) + p (J − Θ) + Ψ_ϑ(ϑ), with the dilatation Θ and the pressure p
+    Π = Ψ_μ(F) + Ψ_λ(Θ, ϑ) + p (J − Θ) + Ψ_ϑ(ϑ), with the dilatation Θ and the pressure p
     independent fields.  Stationarity in p gives Θ = J, and then Π = Ψ(F, ϑ) of eq. 7;
-    stationarity in Θ gives p = ∂Ψ_κ/∂Θ.  Discretised with Θ and p one degree below u
+    stationarity in Θ gives p = ∂Ψ_λ/∂Θ.  Discretised with Θ and p one degree below u
     (Taylor–Hood), near-incompressibility is imposed weakly and the P2/Q2 displacement does
     not lock as ν → ½.  ``F``, ``Theta`` and ``p`` should be ``ufl.variable`` s for the
     derivatives.
     """
     kappa = bulk_modulus(lmbda, mu)
-    return (shear_energy(F, mu) + volumetric_energy(Theta, theta, kappa, alpha, theta0)
+    return (shear_energy(F, mu) + volumetric_energy(Theta, theta, lmbda, kappa, alpha, theta0)
             + p * (ufl.det(F) - Theta) + thermal_energy(theta, c_F, theta0, xi0))
 
 

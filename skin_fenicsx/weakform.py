@@ -21,13 +21,13 @@ Options of the discretisation (``physics`` in a config, see docs/stability.md):
   work of σ̄ = σ(F̄) pulled back (F-bar method); its tangent, like every tangent here,
   is ``ufl.derivative`` of the residual, so Newton stays exact.  The thermoelastic
   heating is −ϑ ∂²Ψ/∂ϑ∂F̄ : dF̄/dt (derivative at fixed F̄).
-* ``volumetric: mixed``: the three-field (Hu–Washizu) energy Π = Ψ_μ(F) + Ψ_κ(Θ, ϑ) +
+* ``volumetric: mixed``: the three-field (Hu–Washizu) energy Π = Ψ_μ(F) + Ψ_λ(Θ, ϑ) +
   p (J − Θ) + Ψ_ϑ(ϑ) of :func:`constitutive.mixed_free_energy`, with the dilatation Θ
   and the pressure p fields of the state, one degree below the P2/Q2 displacement
   (Taylor–Hood).  The residual is the gradient of ∫ Π (momentum, ∫ ∂Π/∂Θ δΘ,
   ∫ (J − Θ) δp), so the tangent is symmetric; the pair is inf-sup stable and does not
   lock as ν -> 0.5.
-  The thermal expansion and the thermoelastic heating enter through Ψ_κ(Θ, ϑ) only
+  The thermal expansion and the thermoelastic heating enter through Ψ_λ(Θ, ϑ) only
   (H_e = −ϑ ∂²Π/∂ϑ∂Θ Θ̇).
 * ``heat_quadrature: vertex``: every term of the heat equation but the thermoelastic
   heating (capacity, conduction, perfusion, metabolic heat, Newton cooling) by the vertex
