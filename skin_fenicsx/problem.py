@@ -179,16 +179,18 @@ class SkinProblem:
         if self._fbar or self._mixed:
             parts, parts_n, tests = (ufl.split(self.w), ufl.split(self.w_n),
                                      ufl.TestFunctions(self.W))
-            scale = fem.Constant(self.mesh, PETSc.ScalarType(
-                max(layer.E / (2 * (1 + layer.nu)) for layer in self.cfg.layers)))
+            scale = max(layer.E / (2 * (1 + layer.nu)) for layer in self.cfg.layers)
             if self._fbar:
                 self._jbar = FBarFields(parts[-1], parts_n[-1], tests[-1],
                                         self.dx if self._J_cellwise else vertex_measure(self.dx),
-                                        scale)
-            else:
+                                        fem.Constant(self.mesh, PETSc.ScalarType(scale)))
+            else:  # a number, not a Constant: dolfinx 0.5.2's fem.Expression packs the
+                # Constants of an expression as found before its derivatives are expanded,
+                # so when ∂Π/∂F drops ϑ0 (of the thermal energy) a Constant scale here
+                # took ϑ0's value in the stress outputs (the assembled forms were right)
                 i = self.fields.extra["Theta"]
                 self._jbar = MixedFields(parts[i], parts_n[i], parts[i + 1], tests[i],
-                                         tests[i + 1], scale, ufl.split(self.w_nm1)[i])
+                                         tests[i + 1], float(scale), ufl.split(self.w_nm1)[i])
             if ph.temperature:
                 return parts[0], parts[1], parts_n[0], parts_n[1], tests[0], tests[1]
             return parts[0], theta0, parts_n[0], theta0, tests[0], None

@@ -517,7 +517,8 @@ def newton_orders(norms) -> np.ndarray:
 # ------------------------------------------ tangent and Newton on a scene's problem
 def random_direction(problem, scales: dict, rng):
     """A direction on ``problem.W`` for a Taylor test: uniform in (−1, 1) times
-    ``scales[field]`` on each named field block (``u``, ``T``, ``Jbar``), ghosts updated."""
+    ``scales[field]`` on each named field block (``u``, ``T``, ``Jbar``, ``Theta``,
+    ``p``), ghosts updated."""
     dw = fem.Function(problem.W)
     for name, scale in scales.items():
         idx = problem._maps[name]
