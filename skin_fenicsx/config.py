@@ -1080,12 +1080,13 @@ def known_risks(cfg: Config) -> list[str]:
         out.append(f"physics.volumetric = fbar with ν up to {nu_max:g}: the paper's scene "
                    "stopped at t = 0.8 s with Newton's domain guard and at the load reversal "
                    "(t = 25.3 s, min J 1e-5) without it in docs/stability.md; the standard "
-                   "formulation runs but locks")
+                   "formulation runs but locks; physics.volumetric: mixed serves there")
     if pressed and p.volumetric == "fbar" and cfg.indenter.depth >= 5.0:
         out.append(f"physics.volumetric = fbar with indenter.depth = {cfg.indenter.depth:g} "
-                   "mm: the 5 mm indentation stopped at t = 21.2 s in docs/stability.md")
+                   "mm: the 5 mm indentation stopped at t = 21.2 s in docs/stability.md; "
+                   "physics.volumetric: mixed serves there")
     if pressed and p.volumetric == "standard" and nu_max >= 0.49:
         out.append(f"ν up to {nu_max:g} with physics.volumetric = standard: P1/Q1 lock "
                    "(punch force +82 % on hexahedra at ν = 0.49, level k = 2, "
-                   "docs/stability.md)")
+                   "docs/stability.md); physics.volumetric: mixed does not lock")
     return out

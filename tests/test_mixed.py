@@ -180,3 +180,23 @@ def test_mixed_takes_degree_four_and_the_direct_solver_by_default():
     given = config_from_dict(small_scene(physics={"volumetric": "mixed"},
                                          solver={"quadrature_degree": 6}))
     assert given.solver.quadrature_degree == 6
+
+
+# ============================================================ volume anatomy
+def test_volume_spread_sees_J_itself_in_the_standard_formulation():
+    """With the standard formulation the volume the energy sees is J at every point, so
+    the smallest value seen in the cell of min J is min J; the cell's largest J bounds
+    both; with the mixed option the cell average is Θ's, and close to J's on a mild run."""
+    from skin_fenicsx.evidence import volume_anatomy as V
+
+    for vol in ("standard", "mixed"):
+        data = small_scene(physics={"volumetric": vol}, time={"t_end": 1.0})
+        r = V.run_anatomy(data, COMM)
+        assert r["status"] == "converged" and len(r["rows"]) >= 2
+        for row in r["rows"]:
+            assert 0 < row["min_J"] <= row["max_J_cell"]
+            if vol == "standard":
+                assert row["seen_min"] == pytest.approx(row["min_J"], rel=1e-12)
+            else:
+                assert abs(row["seen_mean"] - row["min_J"]) < 0.05
+        assert "## Findings" in V.render({"x": dict(r, title=vol)})

@@ -1,0 +1,178 @@
+"""Where the volume change goes inside the cells: why F-bar stops in the paper's scene at
+ν = 0.4999, against the standard and the mixed formulations.
+
+:class:`VolumeSpread` is an observer of the time loop.  After every Newton solve,
+converged or not, it records the smallest J = det F over the quadrature points, and for
+the cell that holds it: the largest J there, the cell average that the volumetric
+energy sees (J̄ J_ϑ with F-bar, the dilatation Θ with the mixed option, J itself with the
+standard formulation), the layer and the depth of the cell.  ``scripts/volume_anatomy.py``
+runs the stress cases with it and writes ``docs/volume_anatomy.md``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import ufl
+from dolfinx import fem
+from mpi4py import MPI
+
+from .. import compat
+from ..constitutive import thermal_volume_change
+from ..observers import Observer
+from ..scene import build_problem, build_solvers
+from ..stepping import ConvergenceFailure
+
+__all__ = ["VolumeSpread", "run_anatomy", "CASES"]
+
+#: The cases compared (keys of :data:`skin_fenicsx.evidence.stability.CASES`).
+CASES = ("nu0.4999-fbar-unguarded", "nu0.4999", "nu0.4999-mixed")
+
+
+class VolumeSpread(Observer):
+    """Per Newton solve: min J over the quadrature points, and J's spread in its cell.
+
+    Parameters
+    ----------
+    problem
+        A :class:`skin_fenicsx.problem.SkinProblem` with mechanics.
+    degree
+        Quadrature degree of the points (the forms' degree).
+    """
+
+    def __init__(self, problem, degree: int):
+        mesh = problem.mesh
+        self.problem, self.comm = problem, mesh.comm
+        self.n = mesh.topology.index_map(mesh.topology.dim).size_local
+        pts = compat.quadrature_points(compat.cell_name(mesh), degree)
+        J = problem.diagnostics["J"]
+        fields = problem.fields.extra
+        parts = ufl.split(problem.w) if fields else None
+        if "Jbar" in fields:
+            mat = problem.material
+            J_theta = thermal_volume_change(problem.theta, mat.alpha, mat.theta0)
+            seen = parts[fields["Jbar"]] * J_theta
+        elif "Theta" in fields:
+            seen = parts[fields["Theta"]]
+        else:
+            seen = J
+        self.J = fem.Expression(J, pts)
+        self.seen = fem.Expression(seen, pts)
+        mid = mesh.geometry.x[compat.adjacency_array(mesh.geometry.dofmap)[:self.n]]
+        self.depth = mid[:, :, 2].mean(axis=1) if self.n else np.zeros(0)
+        self.layer = np.zeros(self.n, dtype=np.int32)
+        for i in range(1, len(problem.geometry.layer_names) + 1):
+            cells = problem.geometry.cell_tags.find(i)
+            self.layer[cells[cells < self.n]] = i
+        self.rows: list[dict] = []
+
+    def after_solve(self, result):
+        cells = np.arange(self.n, dtype=np.int32)
+        J = compat.expression_eval(self.J, self.problem.mesh, cells)
+        seen = compat.expression_eval(self.seen, self.problem.mesh, cells)
+        J = np.where(np.isnan(J), -np.inf, J)
+        cell = int(np.unravel_index(np.argmin(J), J.shape)[0]) if J.size else -1
+        mine = float(J.min()) if J.size else math.inf
+        info = [float(J[cell].max()), float(seen[cell].mean()), float(seen[cell].min()),
+                float(self.depth[cell]), int(self.layer[cell])] if J.size else [math.nan] * 5
+        best = self.comm.allreduce((mine, self.comm.rank), op=MPI.MINLOC)
+        info = self.comm.bcast(info, root=best[1])
+        top = self.problem.cfg.thickness
+        self.rows.append(dict(t=float(self.problem.t), dt=float(self.problem.dt.value),
+                              converged=bool(result.converged),
+                              newton=int(result.iterations), min_J=best[0],
+                              max_J_cell=info[0], seen_mean=info[1], seen_min=info[2],
+                              depth=top - info[3], layer=info[4]))
+
+
+def run_anatomy(data: dict, comm=MPI.COMM_WORLD) -> dict:
+    """Run one scene dict with a :class:`VolumeSpread`; never raises on non-convergence.
+
+    Returns
+    -------
+    dict
+        ``status``, ``message``, ``t_final``, ``wall`` (s), ``layers`` (names, 1-based
+        index) and ``rows`` of the observer.
+    """
+    from ..config import config_from_dict
+
+    cfg = config_from_dict(data)
+    wall0 = time.perf_counter()
+    problem = build_problem(cfg, comm)
+    newton, stepper = build_solvers(problem, cfg, comm)
+    spread = VolumeSpread(problem, cfg.solver.quadrature_degree)
+    status, message = "converged", ""
+    try:
+        stepper.run(0.0, cfg.time.dt_initial, observers=[spread])
+    except ConvergenceFailure as exc:
+        status, message = "failed", str(exc)
+    finally:
+        newton.destroy()
+    return dict(status=status, message=message, t_final=float(problem.t),
+                wall=time.perf_counter() - wall0, dofs=problem.num_dofs(),
+                layers=list(problem.geometry.layer_names), rows=spread.rows)
+
+
+def _accepted(rows: list[dict]) -> list[dict]:
+    """The converged solves (the stepper accepts each unless J or the error rejects it)."""
+    return [r for r in rows if r["converged"]]
+
+
+def _row(r: dict, layers: list[str]) -> list[str]:
+    name = layers[r["layer"] - 1] if 1 <= r["layer"] <= len(layers) else "?"
+    return [f"{r['t']:.4g}", f"{r['dt']:.3g}", "yes" if r["converged"] else "no",
+            str(r["newton"]), f"{r['min_J']:.3g}", f"{r['max_J_cell']:.3g}",
+            f"{r['seen_mean']:.4g}", name, f"{r['depth']:.3g}"]
+
+
+_HEAD = ["t s", "Δt s", "converged", "Newton", "min J", "max J in that cell",
+         "cell average the energy sees", "layer", "depth mm"]
+
+
+def render(results: dict) -> str:
+    """The Markdown page of :func:`run_anatomy` results (by case key; ``_meta``)."""
+    from .report import table
+
+    meta = results.get("_meta", {})
+    L = ["# Volume change inside the cells at ν = 0.4999", "",
+         f"Generated by `{meta.get('command', 'scripts/volume_anatomy.py')}` on "
+         f"{meta.get('ranks', 1)} rank(s); cases of `docs/stability.md` (the paper's scene "
+         "on the demo mesh, all layers at ν = 0.4999). After every Newton solve "
+         "(`VolumeSpread` in `skin_fenicsx/evidence/volume_anatomy.py`): the smallest "
+         "J = det F over the quadrature points, the largest J in the same cell, and the "
+         "cell average of the volume the volumetric energy sees there (F-bar: J̄ J_ϑ; "
+         "mixed: the dilatation Θ; standard: J itself).", ""]
+    cases = {k: v for k, v in results.items() if not k.startswith("_")}
+    summary = []
+    for key, r in cases.items():
+        acc = _accepted(r["rows"])
+        worst = min(acc, key=lambda x: x["min_J"]) if acc else None
+        summary.append([r["title"], f"{r['status']} at t = {r['t_final']:.4g} s",
+                        f"{r['wall']:.0f}", "—" if worst is None else f"{worst['min_J']:.3g}",
+                        "—" if worst is None else f"{worst['t']:.4g}",
+                        "—" if worst is None else f"{worst['seen_mean']:.4g}",
+                        "—" if worst is None else f"{worst['max_J_cell']:.3g}"])
+    L += [table(["case", "result", "wall s", "min J (accepted)", "at t s",
+                 "cell average seen there", "max J in that cell"], summary), ""]
+    for key, r in cases.items():
+        if r["status"] != "failed":
+            continue
+        L += [f"## {r['title']}: the last solves before the stop", "",
+              f"`{r['message']}`", "",
+              table(_HEAD, [_row(x, r["layers"]) for x in r["rows"][-12:]]), ""]
+    return "\n".join(L + _findings(cases)) + "\n"
+
+
+def _findings(cases: dict) -> list[str]:
+    out = []
+    for key, r in cases.items():
+        acc = _accepted(r["rows"])
+        if not acc:
+            continue
+        w = min(acc, key=lambda x: x["min_J"])
+        out.append(f"- {r['title']}: smallest J {w['min_J']:.3g} at t = {w['t']:.4g} s, in a "
+                   f"cell whose average seen by the volumetric energy is {w['seen_mean']:.4g} "
+                   f"and whose largest J is {w['max_J_cell']:.3g}.")
+    return ["## Findings", ""] + out + [""] if out else []
