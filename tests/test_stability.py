@@ -642,7 +642,8 @@ def test_quick_cli_writes_the_report(tmp_path):
                     "| model | cell | Δt s |", "| cell | heat terms | rows with"):
         assert heading in page
     n_lock = sum(len(ks) for ks in ST.QUICK.lock_levels.values())
-    assert len(results["locking"]["rows"]) == n_lock * len(ST.LOCK_NU) * 2
+    assert len(results["locking"]["rows"]) == n_lock * len(ST.LOCK_NU) * \
+        len(ST.QUICK.lock_volumetric)
     n_mesh, n_scheme = len(ST.SHOCK_MESHES), len(ST.SHOCK_SCHEMES)
     assert len(results["shock"]["rows"]) == n_mesh * (n_scheme * len(ST.QUICK.shock_dt) + 2)
     assert len(results["shock"]["mmatrix"]) == n_mesh * n_scheme
@@ -655,7 +656,7 @@ def test_quick_cli_writes_the_report(tmp_path):
 
 # ================================================================ config keys
 @pytest.mark.parametrize("physics,solver,key", [
-    ({"volumetric": "mixed"}, {}, "physics.volumetric"),
+    ({"volumetric": "hu-washizu"}, {}, "physics.volumetric"),
     ({"volumetric": "fbar", "mechanics": False}, {}, "physics.volumetric"),
     ({"volumetric": "fbar"}, {"linear": "fieldsplit"}, "solver.linear"),
     ({"lumped_capacity": "yes"}, {}, "physics.lumped_capacity"),

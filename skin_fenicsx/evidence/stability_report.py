@@ -80,7 +80,30 @@ def _fbar_findings(cases: dict) -> list[str]:
                 for k, r in fb) +
             ". Its volume constraint acts on the average of J over a cell, so J may "
             "vary inside a cell at the cost of shear energy only (the locked standard "
-            "formulation forbids that, which keeps it stiff, robust and wrong)."]
+            "formulation forbids that, which keeps it stiff, robust and wrong); "
+            "`docs/volume_anatomy.md` measures it, per Newton solve, up to the stop."]
+
+
+def _mixed_findings(cases: dict) -> list[str]:
+    """The mixed runs against the standard runs of the same scene (key without -mixed)."""
+    mx = [(k, r) for k, r in cases.items() if k.endswith("-mixed")]
+    if not mx:
+        return []
+    done = [r for _, r in mx if r["status"] == "converged"]
+    viol = max(max(r.get("violation_cold_K", 0.0), r.get("violation_hot_K", 0.0))
+               for _, r in mx)
+    parts = []
+    for k, r in mx:
+        std = cases.get(k[:-6], {})
+        ratio = f", {r['wall'] / std['wall']:.1f}× the standard run's wall time" \
+            if std.get("wall") else ""
+        parts.append(f"{r['title']}: {r['status']} at t = {r['t_final']:.4g} s, min J "
+                     f"{r['min_J']:.2g}, ϑ {r.get('T_min_C', float('nan')):.2f} to "
+                     f"{r.get('T_max_C', float('nan')):.2f} °C, {r['dofs']} dofs{ratio}")
+    return [f"- The mixed formulation (`physics.volumetric: mixed`, Q2/P2 displacement with "
+            f"P1/Q1 dilatation and pressure, coupled LU): {len(done)} of {len(mx)} runs reach "
+            f"the end; largest violation of the widened data {viol:.3g} K. " +
+            "; ".join(parts) + "."]
 
 
 def _coupling_finding() -> list[str]:
@@ -105,12 +128,15 @@ def _locking_findings(lock: dict) -> list[str]:
                 return 100 * r["rel_error"]
         return float("nan")
 
+    vols = [v for v in ("standard", "fbar", "mixed")
+            if any(r["volumetric"] == v for r in lock["rows"])]
+    names = {"standard": "standard", "fbar": "F-bar", "mixed": "mixed"}
+
+    def errors(cell, nu, k):
+        return ", ".join(f"{err(cell, nu, v, k):+.1f} % {names[v]}" for v in vols)
+
     return [f"- Locking ({cell}, level k = {k}): punch-force error at ν = 0.4999 "
-            f"{err(cell, 0.4999, 'standard', k):+.0f} % standard, "
-            f"{err(cell, 0.4999, 'fbar', k):+.0f} % F-bar, "
-            f"{err(cell, 0.4999, 'mixed', k):+.1f} % mixed (at ν = 0.3: "
-            f"{err(cell, 0.3, 'standard', k):+.0f} %, {err(cell, 0.3, 'fbar', k):+.0f} % and "
-            f"{err(cell, 0.3, 'mixed', k):+.1f} %)."
+            f"{errors(cell, 0.4999, k)} (at ν = 0.3: {errors(cell, 0.3, k)})."
             for cell, k in ((c, _finding_level(lock, c)) for c in ("hexahedron", "tetrahedron"))]
 
 
@@ -162,8 +188,8 @@ def findings(results: dict) -> list[str]:
     L = ["## Findings", ""]
     cases = results.get("cases")
     if cases:
-        L += _case_findings(cases) + _fbar_findings(cases) + _guard_findings(cases) + \
-            _coupling_finding()
+        L += _case_findings(cases) + _fbar_findings(cases) + _mixed_findings(cases) + \
+            _guard_findings(cases) + _coupling_finding()
     if results.get("locking"):
         L += _locking_findings(results["locking"])
     if results.get("shock"):
