@@ -276,7 +276,7 @@ class Plan:
     #: locking study: mesh levels k per cell type, reference (cell, volumetric, k)
     lock_levels: dict = field(default_factory=lambda: {"hexahedron": (1, 2, 4),
                                                        "tetrahedron": (1, 2, 3)})
-    lock_reference: tuple = ("hexahedron", "fbar", 6)
+    lock_reference: tuple = ("hexahedron", "fbar", 8)
     #: locking study: the formulations compared
     lock_volumetric: tuple[str, ...] = ("standard", "fbar", "mixed")
     #: shock study: constant time steps (s) and the end time (s)
@@ -437,6 +437,42 @@ def probe_distance(case: dict, ref: dict) -> dict | None:
     peak = float(np.max(np.abs(b[:, 6:]))) if b.size else 0.0
     return dict(max_K=worst, probe=None if where[0] is None else case["probe_labels"][where[0]],
                 at_t=where[1], t_compared=float(t_end), ref_peak_K=peak)
+
+
+def force_limit(levels: dict) -> tuple[float, float] | None:
+    """(limit, order p) of F(k) = F∞ + C k^−p through the three finest levels k.
+
+    Parameters
+    ----------
+    levels
+        {mesh level k: force}; at least three levels.
+
+    Returns
+    -------
+    tuple or None
+        None where the three forces are not monotone in k or no order in [0.05, 8] fits
+        them (they are then not in the asymptotic range).
+    """
+    if len(levels) < 3:
+        return None
+    (k1, f1), (k2, f2), (k3, f3) = sorted(levels.items())[-3:]
+    d12, d23 = f1 - f2, f2 - f3
+    if d12 == 0 or d23 == 0 or (d12 > 0) != (d23 > 0):
+        return None
+    want = d12 / d23
+
+    def g(p):
+        return (k1 ** -p - k2 ** -p) / (k2 ** -p - k3 ** -p) - want
+
+    lo, hi = 0.05, 8.0
+    if g(lo) * g(hi) > 0:
+        return None
+    for _ in range(80):  # bisection: g rises with p
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if g(lo) * g(mid) > 0 else (lo, mid)
+    p = 0.5 * (lo + hi)
+    C = d12 / (k1 ** -p - k2 ** -p)
+    return f3 - C * k3 ** -p, p
 
 
 def punch_force_error(force: float, reference: float) -> float:

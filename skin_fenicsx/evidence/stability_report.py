@@ -315,7 +315,40 @@ def _locking_section(lock: dict) -> list[str]:
             f"`volumetric: fbar` on {ref['cell']} level k = {ref['k']} "
             f"({ref['dofs']} dofs); punch force F in N, error relative to the reference.", "",
             table(["cell", "ν", "reference F", "formulation"] + [f"k = {k}" for k in levels],
-                  rows), ""]
+                  rows), ""] + _limits_section(lock)
+
+
+def _force_levels(lock: dict) -> dict:
+    """{(cell, ν, formulation): {k: force}}, with the reference level among them."""
+    ref, out = lock["reference"], {}
+    for r in lock["rows"]:
+        out.setdefault((r["cell"], r["nu"], r["volumetric"]), {})[r["k"]] = r["force"]
+    for nu, f in ref["force"].items():
+        out.setdefault((ref["cell"], float(nu), ref["volumetric"]), {})[ref["k"]] = f
+    return out
+
+
+def _limits_section(lock: dict) -> list[str]:
+    """Richardson limits F∞ of F(k) = F∞ + C k^−p through each formulation's three finest
+    levels (:func:`skin_fenicsx.evidence.stability.force_limit`)."""
+    from .stability import force_limit
+
+    rows = []
+    for (cell, nu, vol), lv in sorted(_force_levels(lock).items()):
+        fit = force_limit(lv) if vol != "standard" else None
+        ks = sorted(lv)[-3:]
+        rows.append([cell, str(nu), vol, ", ".join(map(str, ks)),
+                     "— (locks)" if vol == "standard" else
+                     "not in the asymptotic range" if fit is None else f"{fit[1]:.2f}",
+                     "—" if fit is None else f"{fit[0]:.4g}",
+                     "—" if fit is None else
+                     f"{100 * (lv[ks[-1]] / fit[0] - 1):+.1f} %"])
+    return ["Limits extrapolated from each formulation's three finest levels "
+            "(F(k) = F∞ + C k^−p; none where the forces are not monotone or no order in "
+            "[0.05, 8] fits; the standard formulation is left out, it locks). Where the "
+            "F-bar and mixed limits agree, they bound the reference's own error.", "",
+            table(["cell", "ν", "formulation", "levels k", "order p", "limit F∞ N",
+                   "finest level against F∞"], rows), ""]
 
 
 # -------------------------------------------------------------------- shock
