@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from mpi4py import MPI
@@ -32,6 +33,8 @@ def main(argv=None) -> int:
     p.add_argument("--sections", default=",".join(S.SECTIONS), help="comma-separated")
     p.add_argument("--cases", default="", help="comma-separated case keys (default: all)")
     p.add_argument("--quick", action="store_true", help="tiny plan: checks the plumbing")
+    p.add_argument("--no-reference", action="store_true",
+                   help="no run of each case with Δt/4 (no probe error column)")
     p.add_argument("--output", type=Path, default=None,
                    help="markdown report (its .json beside it); default docs/stability.md")
     p.add_argument("--quiet", action="store_true")
@@ -44,14 +47,16 @@ def main(argv=None) -> int:
     sections = [s for s in args.sections.split(",") if s]
     keys = [k for k in args.cases.split(",") if k]
     results = json.loads(data.read_text()) if data.is_file() else {}
-    command = S.command_line(sections, keys, args.quick, args.output)
+    command = S.command_line(sections, keys, args.quick, args.output, not args.no_reference)
+    plan = S.QUICK if args.quick else S.FULL
+    if args.no_reference:
+        plan = replace(plan, references=False)
     try:
         S.check_request(sections, keys)
     except ValueError as exc:
         p.error(str(exc))
     save = (lambda res: write_report(res, None, data)) if comm.rank == 0 else None
-    S.run_sections(results, sections, keys, S.QUICK if args.quick else S.FULL, command, save,
-                   comm)
+    S.run_sections(results, sections, keys, plan, command, save, comm)
     if comm.rank == 0:
         write_report(results, doc, data)
         if not args.quiet:

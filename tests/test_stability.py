@@ -608,7 +608,7 @@ def test_probe_distance_interpolates_the_reference():
 
 def test_the_report_renders_every_row_of_its_results():
     """docs/stability.json through the renderer: one table row per case, locking
-    (cell, ν, formulation), shock run and M-matrix check."""
+    (cell, ν, formulation) and its extrapolated limit, shock run and M-matrix check."""
     results = json.loads((ROOT / "docs" / "stability.json").read_text())
     page = render(results)
     for r in results["cases"].values():
@@ -617,8 +617,11 @@ def test_the_report_renders_every_row_of_its_results():
     lock = {(r["cell"], r["nu"], r["volumetric"]) for r in results["locking"]["rows"]}
     shock = results["shock"]
     n_stage2 = sum(1 for r in results["cases"].values() if r.get("T_min_II_C") is not None)
-    want = len(results["cases"]) + n_stage2 + len(lock) + len(shock["rows"]) + \
-        len(shock["mmatrix"]) + 5  # and 5 header rows
+    from skin_fenicsx.evidence.stability_report import _force_levels
+
+    limits = len(_force_levels(results["locking"]))  # the extrapolated limits' rows
+    want = len(results["cases"]) + n_stage2 + len(lock) + limits + len(shock["rows"]) + \
+        len(shock["mmatrix"]) + 6  # and 6 header rows
     assert len(rows) == want
     assert not re.search(r"\bnan\b", page)
 

@@ -277,6 +277,8 @@ class Plan:
     lock_levels: dict = field(default_factory=lambda: {"hexahedron": (1, 2, 4),
                                                        "tetrahedron": (1, 2, 3)})
     lock_reference: tuple = ("hexahedron", "fbar", 8)
+    #: each case also run with Δt/4 for its probe error (``--no-reference``: not)
+    references: bool = True
     #: locking study: the formulations compared
     lock_volumetric: tuple[str, ...] = ("standard", "fbar", "mixed")
     #: shock study: constant time steps (s) and the end time (s)
@@ -686,7 +688,8 @@ def run_cases(keys=(), plan: Plan = FULL, on_case=None) -> dict:
     -------
     dict
         {key: result of :func:`run_case` without its rows, with ``title``,
-        ``reference`` (status, steps, t_final, message) and ``probe_error``}.
+        ``reference`` (status, steps, t_final, message) and ``probe_error``; both None
+        when the plan runs no references}.
     """
     out = {}
     for case in CASES:
@@ -695,11 +698,13 @@ def run_cases(keys=(), plan: Plan = FULL, on_case=None) -> dict:
         data = plan.scene(case.key)
         log.info(f"  case {case.key}: {case.title}")
         r = run_case(data)
-        ref = run_case(reference_scene(data))
         r["title"] = case.title
-        r["reference"] = dict(status=ref["status"], steps=ref["steps"],
-                              t_final=ref["t_final"], message=ref["message"])
-        r["probe_error"] = probe_distance(r, ref)
+        r["reference"], r["probe_error"] = None, None
+        if plan.references:
+            ref = run_case(reference_scene(data))
+            r["reference"] = dict(status=ref["status"], steps=ref["steps"],
+                                  t_final=ref["t_final"], message=ref["message"])
+            r["probe_error"] = probe_distance(r, ref)
         r.pop("rows")
         out[case.key] = r
         if on_case is not None:
@@ -976,7 +981,8 @@ class LoadSampler:
         return dict(min=min(s), mean=float(np.mean(s)), max=max(s), cores=os.cpu_count())
 
 
-def command_line(sections, keys=(), quick: bool = False, output=None) -> str:
+def command_line(sections, keys=(), quick: bool = False, output=None,
+                 references: bool = True) -> str:
     """The ``scripts/stress_cases.py`` command that runs these sections and cases.
 
     Parameters
@@ -989,6 +995,8 @@ def command_line(sections, keys=(), quick: bool = False, output=None) -> str:
         ``--quick``.
     output
         The ``--output`` path, if any.
+    references
+        False: ``--no-reference``.
 
     Returns
     -------
@@ -1002,6 +1010,8 @@ def command_line(sections, keys=(), quick: bool = False, output=None) -> str:
         cmd += f" --cases {','.join(keys)}"
     if quick:
         cmd += " --quick"
+    if not references:
+        cmd += " --no-reference"
     if output is not None:
         cmd += f" --output {output}"
     return cmd

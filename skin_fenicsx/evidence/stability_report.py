@@ -235,7 +235,8 @@ def _cases_intro(m: dict) -> str:
             "widened by the allowance accumulated up to that step, i.e. what no term of "
             "the model explains. *Probe error*: the largest difference of the four probe "
             "curves ϑ − ϑ_core (layer centres on the line A–B) from the same case run with "
-            "Δt/4 (≤ 0.125 s), over the time both runs reached. The Newton solver rebuilds "
+            "Δt/4 (≤ 0.125 s), over the time both runs reached (—: the case ran without "
+            "it, `--no-reference`). The Newton solver rebuilds "
             "its kept preconditioner when a linear solve takes longer than the mean "
             "(`solver.refresh: cost`, measured wall time), so the iteration counts, and in "
             "the runs at the edge of convergence (min J → 0, e.g. ν = 0.4999 with F-bar) the "
@@ -256,7 +257,7 @@ def _case_row(r: dict) -> list[str]:
     pe = r.get("probe_error")
     pes = "—" if pe is None or pe["probe"] is None else \
         f"{pe['max_K']:.3g} ({pe['probe']}, {pe['at_t']:.3g})"
-    if r["reference"]["status"] != "converged":
+    if r.get("reference") and r["reference"]["status"] != "converged":
         pes += f"; reference stopped at {r['reference']['t_final']:.4g} s"
     return [r["title"], res, str(r["steps"]), str(r["cutbacks"]), _f(r["min_J"], "{:.4g}"),
             f"{_f(r.get('T_min_C'), '{:.2f}')} ({_f(r.get('t_T_min'), '{:.3g}')})",
