@@ -27,6 +27,8 @@ from ..stepping import ConvergenceFailure
 
 __all__ = ["VolumeSpread", "run_anatomy", "CASES"]
 
+#: The ratio (cell average seen) / (min J) above which the findings call J collapsed
+COLLAPSE = 10.0
 #: The cases compared (keys of :data:`skin_fenicsx.evidence.stability.CASES`).
 CASES = ("nu0.4999-fbar-unguarded", "nu0.4999", "nu0.4999-mixed")
 
@@ -172,7 +174,14 @@ def _findings(cases: dict) -> list[str]:
         if not acc:
             continue
         w = min(acc, key=lambda x: x["min_J"])
-        out.append(f"- {r['title']}: smallest J {w['min_J']:.3g} at t = {w['t']:.4g} s, in a "
-                   f"cell whose average seen by the volumetric energy is {w['seen_mean']:.4g} "
-                   f"and whose largest J is {w['max_J_cell']:.3g}.")
+        line = (f"- {r['title']}: smallest J {w['min_J']:.3g} at t = {w['t']:.4g} s, in a "
+                f"cell whose average seen by the volumetric energy is {w['seen_mean']:.4g} "
+                f"and whose largest J is {w['max_J_cell']:.3g}")
+        if w["min_J"] > 0 and w["seen_mean"] / w["min_J"] > COLLAPSE:
+            line += (f": J at a quadrature point is {w['seen_mean'] / w['min_J']:.3g} times "
+                     "smaller than the volume the energy sees, which stays near that of the "
+                     "thermal expansion. The volume inside the cell collapses at one point "
+                     "and swells at another while the average holds: a mode the "
+                     "volumetric energy does not see, resisted by the shear energy alone")
+        out.append(line + ".")
     return ["## Findings", ""] + out + [""] if out else []
