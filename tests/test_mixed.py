@@ -200,3 +200,14 @@ def test_volume_spread_sees_J_itself_in_the_standard_formulation():
             else:
                 assert abs(row["seen_mean"] - row["min_J"]) < 0.05
         assert "## Findings" in V.render({"x": dict(r, title=vol)})
+
+
+def test_mixed_runs_the_nearly_incompressible_scene_through():
+    """The paper's scene at ν = 0.4999 on the coarse demo mesh with stages of 2.5 s (ten
+    times faster loading than the paper's): the mixed run reaches t_end and keeps ϑ
+    within the data widened by the heating allowance."""
+    r = ST.run_case(ST.case_scene("nu0.4999-mixed", coarse=True, time_scale=0.1), COMM)
+    assert r["status"] == "converged", r["message"]
+    assert r["t_final"] == pytest.approx(r["t_end"])
+    assert r["violation_cold_K"] < 1e-9 and r["violation_hot_K"] < 1e-9
+    assert r["min_J"] > 0.3
