@@ -26,7 +26,7 @@ Units: mm, s, N, K.  Every reduction is over the mesh communicator.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import ufl
@@ -41,7 +41,7 @@ from .config import SolverSpec
 from .observers import Observer
 from .solver import NewtonSolver
 from .timescheme import bdf_coefficients
-from .weakform import BDF2Rate, Material, Switches, coupled_residual
+from .weakform import BDF2Rate, Material, MixedFields, Switches, coupled_residual
 
 __all__ = ["MMSParameters", "MMS_PARAMETERS", "MMS_SOLVER", "smooth_solution",
            "affine_solution", "manufactured_data", "ManufacturedProblem", "unit_cube",
@@ -200,7 +200,11 @@ class ManufacturedProblem:
     def __init__(self, mesh, exact=smooth_solution, mode="spatial", dt=1.0, t0=0.0,
                  quadrature_degree=2, params: MMSParameters = MMS_PARAMETERS,
                  sw: Switches = ALL_TERMS, solver: SolverSpec = MMS_SOLVER,
-                 scheme: str = "be"):
+                 scheme: str = "be", volumetric: str = "standard"):
+        if volumetric not in ("standard", "mixed"):
+            raise ValueError(f"volumetric {volumetric!r} is not 'standard' or 'mixed'")
+        self.mixed = volumetric == "mixed"
+        sw = replace(sw, volumetric=volumetric)
         if mode not in ("spatial", "temporal"):
             raise ValueError(f"mode {mode!r} is not 'spatial' or 'temporal'")
         if scheme not in ("be", "bdf2") or (scheme == "bdf2" and mode != "temporal"):
@@ -215,8 +219,13 @@ class ManufacturedProblem:
         top, dirichlet = self._top_and_dirichlet_facets()
         self._forms(previous, rates, top, quadrature_degree, sw)
         self._boundary_conditions(dirichlet)
+        blocks = block_indices(self.W)
+        if self.mixed:  # Θ and p rows are tested with the displacement rows (as in scenes)
+            n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+            extra = [m[m < n_owned] for m in (self.map_Theta, self.map_p)]
+            blocks["u"] = np.sort(np.concatenate([blocks["u"], *extra]))
         self.newton = NewtonSolver(self.residual, self.jacobian, self.w, self.bcs,
-                                   block_indices(self.W), solver, mesh.comm,
+                                   blocks, solver, mesh.comm,
                                    det_F=self.diagnostics["J"], degree=quadrature_degree)
         # initial state and guess: the exact solution at t0
         self._set_exact(self.w_n, t0)
@@ -227,14 +236,19 @@ class ManufacturedProblem:
         return fem.Constant(self.mesh, PETSc.ScalarType(value))
 
     def _spaces(self):
-        """The mixed P1/Q1 space (u, ϑ), its functions and collapsed sub-spaces."""
+        """The mixed P1/Q1 space (u, ϑ) (mixed option: P2/Q2 u, P1/Q1 ϑ, Θ, p), its
+        functions and collapsed sub-spaces."""
         cell = compat.cell_name(self.mesh)
-        el_u = compat.lagrange_element(cell, 1, shape=(3,))
+        el_u = compat.lagrange_element(cell, 2 if self.mixed else 1, shape=(3,))
         el_T = compat.lagrange_element(cell, 1)
-        self.W = W = compat.function_space(self.mesh, compat.mixed_element([el_u, el_T]))
+        els = [el_u, el_T] + ([el_T, el_T] if self.mixed else [])
+        self.W = W = compat.function_space(self.mesh, compat.mixed_element(els))
         self.w, self.w_n, self.w_nm1 = fem.Function(W), fem.Function(W), fem.Function(W)
         self.V_u, self.map_u = compat.collapse(W, 0)
         self.V_T, self.map_T = compat.collapse(W, 1)
+        if self.mixed:
+            _, self.map_Theta = compat.collapse(W, 2)
+            _, self.map_p = compat.collapse(W, 3)
 
     def _exact_and_rates(self):
         """The exact (u, ϑ) at the new time; the previous state and the rates of the sources.
@@ -274,20 +288,44 @@ class ManufacturedProblem:
         data = manufactured_data(self.u_exact, self.theta_exact, *rates, mat, sw,
                                  ufl.FacetNormal(mesh), h, T_ext)
         self.data = data
-        u, theta = ufl.split(self.w)
-        v, s = ufl.TestFunctions(self.W)
+        parts, tests = ufl.split(self.w), ufl.TestFunctions(self.W)
+        u, theta = parts[:2]
+        v, s = tests[:2]
         self.rate = self.dt
         if self.scheme == "bdf2":
-            self.rate = BDF2Rate(self._const(1.0), self._const(0.0), *ufl.split(self.w_nm1))
+            self.rate = BDF2Rate(self._const(1.0), self._const(0.0),
+                                 *ufl.split(self.w_nm1)[:2])
         form, self.diagnostics = coupled_residual(
             u=u, theta=theta, u_n=previous[0], theta_n=previous[1], v=v, s=s, mat=mat,
             dt=self.rate, dx=dx, ds_cool=ds(TOP), h=h, theta_ext=T_ext, sw=sw,
             body_force=data["body_force"], extra_supply=data["supply"],
-            flux_data=data["flux"], ds_flux=ds(TOP))
+            flux_data=data["flux"], ds_flux=ds(TOP), fbar=self._mixed_fields(previous))
         self.residual = form - ufl.inner(data["traction"], v) * ds(TOP)
         self._ds_top = ufl.Measure("ds", domain=mesh, subdomain_data=tags,
                                    metadata={"quadrature_degree": 6})(TOP)
         self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
+
+    def _mixed_fields(self, previous):
+        """Θ and p of the mixed option (None otherwise); in spatial mode the previous Θ
+        is J of the exact previous displacement."""
+        if not self.mixed:
+            return None
+        parts, tests = ufl.split(self.w), ufl.TestFunctions(self.W)
+        Theta_n = ufl.split(self.w_n)[2] if self.mode == "temporal" else \
+            ufl.det(ufl.Identity(3) + ufl.grad(previous[0]))
+        p = self.params
+        self.p_scale = p.E / (2 * (1 + p.nu))
+        return MixedFields(parts[2], Theta_n, parts[3], tests[2], tests[3], self.p_scale,
+                           ufl.split(self.w_nm1)[2])
+
+    def _exact_volume(self):
+        """(Θ, p̃) of the exact state: J of the exact u and ∂Ψ_λ/∂Θ there, over the scale."""
+        p, mat = self.params, self.material
+        lmbda, mu = cm.lame_parameters(p.E, p.nu)
+        J = ufl.variable(ufl.det(ufl.Identity(3) + ufl.grad(self.u_exact)))
+        psi = cm.volumetric_energy(J, self.theta_exact, lmbda, cm.bulk_modulus(lmbda, mu),
+                                   mat.alpha, mat.theta0)
+        return J, ufl.diff(psi, J) / self.p_scale
 
     def _boundary_conditions(self, facets):
         """u and ϑ equal to the (interpolated) exact solution on ``facets``."""
@@ -314,18 +352,27 @@ class ManufacturedProblem:
         self._interpolate_exact(t)
         f.x.array[self.map_u] = self.g_u.x.array
         f.x.array[self.map_T] = self.g_T.x.array
+        if self.mixed:  # Θ and p̃ of the exact state, at the ϑ nodes
+            g = fem.Function(self.V_T)
+            for expr, m in zip(self._exact_volume(), (self.map_Theta, self.map_p)):
+                g.interpolate(fem.Expression(expr, compat.interpolation_points(self.V_T)))
+                f.x.array[m] = g.x.array
         f.x.scatter_forward()
         self._interpolate_exact(keep)
 
-    def step(self, t_new: float):
+    def step(self, t_new: float, guess: str = "previous"):
         """One step to ``t_new`` from the state in ``w_n`` (BDF2: and ``w_nm1``; its first
-        step is backward Euler)."""
+        step is backward Euler).  ``guess``: Newton starts from ``w_n`` (``previous``) or
+        from the interpolated exact solution at ``t_new`` (``exact``)."""
         dt = t_new - float(self.t_old.value)
         self.dt.value = dt
         if self.scheme == "bdf2":
             self.rate.a0.value, self.rate.a2.value, _ = bdf_coefficients(dt, self._dt_prev)
+        if guess == "exact":
+            self._set_exact(self.w, t_new)
         self._interpolate_exact(t_new)
-        self.w.x.array[:] = self.w_n.x.array
+        if guess != "exact":
+            self.w.x.array[:] = self.w_n.x.array
         self.w.x.scatter_forward()
         res = self.newton.solve()
         if not res.converged:
@@ -346,7 +393,7 @@ class ManufacturedProblem:
     def errors(self, degree: int = 6) -> dict:
         """L2 norms and H1 seminorms of the errors in u and ϑ at the current time."""
         dxe = ufl.Measure("dx", domain=self.mesh, metadata={"quadrature_degree": degree})
-        u, theta = ufl.split(self.w)
+        u, theta = ufl.split(self.w)[:2]
         eu, eT = u - self.u_exact, theta - self.theta_exact
         comm = self.mesh.comm
         out = {}
@@ -399,13 +446,15 @@ def unit_cube(n: int, cell_type: str, comm=MPI.COMM_WORLD):
 
 def spatial_level(n: int, cell_type: str, quadrature_degree: int = 2, comm=MPI.COMM_WORLD,
                   dt: float = 1.0, exact=smooth_solution, params: MMSParameters = MMS_PARAMETERS,
-                  solver: SolverSpec = MMS_SOLVER) -> dict:
-    """One MMS step on the unit cube of n³ (hex) or 6n³ (tet) cells: errors and sizes."""
+                  solver: SolverSpec = MMS_SOLVER, volumetric: str = "standard",
+                  guess: str = "previous") -> dict:
+    """One MMS step on the unit cube of n³ (hex) or 6n³ (tet) cells: errors and sizes
+    (``volumetric``, ``guess``: see :class:`ManufacturedProblem` and its ``step``)."""
     prob = ManufacturedProblem(unit_cube(n, cell_type, comm), exact, mode="spatial", dt=dt,
                                quadrature_degree=quadrature_degree, params=params,
-                               solver=solver)
+                               solver=solver, volumetric=volumetric)
     try:
-        res = prob.step(dt)
+        res = prob.step(dt, guess)
         row = dict(n=n, h=1.0 / n, dofs=prob.W.dofmap.index_map.size_global
                    * prob.W.dofmap.index_map_bs, newton=res.iterations,
                    history=res.history, **prob.errors())

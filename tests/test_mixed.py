@@ -211,3 +211,23 @@ def test_mixed_runs_the_nearly_incompressible_scene_through():
     assert r["t_final"] == pytest.approx(r["t_end"])
     assert r["violation_cold_K"] < 1e-9 and r["violation_hot_K"] < 1e-9
     assert r["min_J"] > 0.3
+
+
+@pytest.mark.parametrize("cell", ["hexahedron", "tetrahedron"])
+def test_mixed_mms_rates(cell):
+    """Coupled manufactured solution (ν = 0.48, one backward-Euler step), n = 2, 4, 8:
+    P2/Q2 displacement converges at order 3 in L2 and 2 in H1, P1/Q1 ϑ at 2 and 1.
+
+    Newton starts from the interpolated exact solution of the new time level: from the
+    previous level's, on 8³ hexahedra it converges (to 1e-12) to another discrete solution
+    with six times the displacement error, which the study would report as a rate of −2.6.
+    """
+    from skin_fenicsx import verification as VER
+
+    rows = [VER.spatial_level(n, cell, quadrature_degree=4, volumetric="mixed",
+                              guess="exact", comm=COMM) for n in (2, 4, 8)]
+    h = [r["h"] for r in rows]
+    rate = {k: VER.observed_rates(h, [r[k] for r in rows])[-1]
+            for k in ("u_L2", "u_H1", "T_L2", "T_H1")}
+    assert rate["u_L2"] > 2.6 and rate["u_H1"] > 1.9, rate
+    assert rate["T_L2"] > 1.9 and rate["T_H1"] > 0.9, rate
