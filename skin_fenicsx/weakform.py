@@ -319,13 +319,18 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
             form = _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat,
                                   volumetric, fbar, heating)
         form = _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux)
-    diagnostics = dict(F=F, J=J, C=C, P=P,
-                       sigma=cm.cauchy_stress(P, F), E=cm.green_lagrange(F))
+    return form, _diagnostics(F, J, C, P, volumetric, fbar, heating)
+
+
+def _diagnostics(F, J, C, P, volumetric, fbar, heating) -> dict:
+    """The output expressions of the residual: kinematics, stresses, the volume fields
+    of F-bar and mixed, and the heating terms (per reference volume, positive = heating;
+    perfusion and cooling only pull ϑ towards ϑ_art and ϑ_ext, so they cannot take it
+    outside the range of the data)."""
+    out = dict(F=F, J=J, C=C, P=P, sigma=cm.cauchy_stress(P, F), E=cm.green_lagrange(F),
+               heating=heating)
     if volumetric == "fbar":
-        diagnostics["J_bar"] = fbar.J_bar
+        out["J_bar"] = fbar.J_bar
     if volumetric == "mixed":
-        diagnostics["pressure"] = fbar.scale * fbar.p
-    # Per reference volume, positive = heating; perfusion and cooling only pull ϑ towards
-    # ϑ_art and ϑ_ext, so they cannot take it outside the range of the data.
-    diagnostics["heating"] = heating
-    return form, diagnostics
+        out["pressure"] = fbar.scale * fbar.p
+    return out
