@@ -5,8 +5,10 @@
 converged or not, it records the smallest J = det F over the quadrature points, and for
 the cell that holds it: the largest J there, the cell average that the volumetric
 energy sees (J̄ J_ϑ with F-bar, the dilatation Θ with the mixed option, J itself with the
-standard formulation), the layer and the depth of the cell.  ``scripts/volume_anatomy.py``
-runs the stress cases with it and writes ``docs/volume_anatomy.md``.
+standard formulation), the layer and the depth of the cell.
+``scripts/volume_anatomy.py`` runs the stress cases with it (with ``solver.refresh: its``,
+so that where a run stops does not depend on the machine's load) and writes
+``docs/volume_anatomy.md``.
 """
 
 from __future__ import annotations
@@ -99,8 +101,11 @@ def run_anatomy(data: dict, comm=MPI.COMM_WORLD) -> dict:
         index) and ``rows`` of the observer.
     """
     from ..config import config_from_dict
+    from .stability import with_sections
 
-    cfg = config_from_dict(data)
+    # the preconditioner's refresh by iteration count, not by measured wall time: a run
+    # at the edge of convergence then stops at the same step every time
+    cfg = config_from_dict(with_sections(data, solver={"refresh": "its"}))
     wall0 = time.perf_counter()
     problem = build_problem(cfg, comm)
     newton, stepper = build_solvers(problem, cfg, comm)
@@ -145,7 +150,11 @@ def render(results: dict) -> str:
          "(`VolumeSpread` in `skin_fenicsx/evidence/volume_anatomy.py`): the smallest "
          "J = det F over the quadrature points, the largest J in the same cell, and the "
          "cell average of the volume the volumetric energy sees there (F-bar: J̄ J_ϑ; "
-         "mixed: the dilatation Θ; standard: J itself).", ""]
+         "mixed: the dilatation Θ; standard: J itself). The runs rebuild the kept "
+         "preconditioner by iteration count (`solver.refresh: its`): with the default, "
+         "which measures wall time, a run at the edge of convergence stops at a step that "
+         "depends on the machine's load (the F-bar case of docs/stability.md stopped at "
+         "t = 0.80 s and at 25.3 s in two runs).", ""]
     cases = {k: v for k, v in results.items() if not k.startswith("_")}
     summary = []
     for key, r in cases.items():
