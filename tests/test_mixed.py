@@ -1,11 +1,11 @@
-"""``physics.volumetric: mixed``: the three-field energy, its exactness, its tangent, its
-checkpoints, and the absence of volumetric locking (issue 14, part 1).
+"""``physics.volumetric: mixed``: the three-field energy, its MMS rates, the absence of
+volumetric locking, the nearly incompressible scene, its config rules, and the volume
+anatomy observer (its exactness in homogeneous cases, its tangent and its checkpoints are
+tested with F-bar's in tests/test_stability.py).
 
 No expected number comes from a run: the checks are identities, closed forms, and the
 locking criteria of the F-bar tests applied to the mixed element.
 """
-
-from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,16 +14,11 @@ from dolfinx import fem, mesh
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from conftest import CONFIGS
-from skin_fenicsx import analytic as A
 from skin_fenicsx import constitutive as cm
-from skin_fenicsx.checkpoint import StateKeys, load_checkpoint, save_checkpoint
-from skin_fenicsx.config import ConfigError, config_from_dict, load_config
+from skin_fenicsx.config import ConfigError, config_from_dict
 from skin_fenicsx.evidence import stability as ST
-from skin_fenicsx.scene import build_problem
-from skin_fenicsx.verification import deformed_heated_state, random_direction, taylor_test
 
-from test_stability import _dof_points, small_scene
+from test_stability import small_scene
 
 COMM = MPI.COMM_WORLD
 
@@ -73,79 +68,10 @@ def test_shear_part_is_bounded_below_as_J_vanishes():
 
 
 # ================================================================ the scenes
-def _nearly_incompressible_mixed(verification_case: str, cell_type: str):
-    cfg = load_config(CONFIGS / "verification" / f"{verification_case}.yaml")
-    return replace(cfg, layers=tuple(replace(layer, nu=0.4999) for layer in cfg.layers),
-                   physics=replace(cfg.physics, volumetric="mixed"),
-                   solver=replace(cfg.solver, linear="mumps", quadrature_degree=4),
-                   mesh=replace(cfg.mesh, cell_type=cell_type))
+# (exact homogeneous compression and free expansion: tests/test_stability.py, with F-bar)
 
 
-@pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
-def test_mixed_exact_for_homogeneous_compression(cell_type, shared_tmp):
-    """Confined compression to 70 % at 57 °C, ν = 0.4999: the mixed element reproduces
-    eq. 8 (Θ = J and p = ∂Ψ_λ/∂Θ are constants, inside its spaces)."""
-    cfg = _nearly_incompressible_mixed("confined_compression", cell_type)
-    res = A.check_compression(cfg, shared_tmp / cell_type)
-    scale = max(abs(p) for p in res["P_closed"])
-    assert res["status"] == "completed"
-    assert res["P_max_abs_error"] < 1e-8 * scale
-    assert abs(res["top_force"][0] / res["top_force"][1] - 1) < 1e-8
-    assert abs(res["J"][0] / res["J"][1] - 1) < 1e-9
-
-
-@pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
-def test_mixed_exact_for_free_thermal_expansion(cell_type, shared_tmp):
-    """A free block heated by 30 K, ν = 0.4999: the closed-form stretch and no stress."""
-    cfg = _nearly_incompressible_mixed("free_expansion", cell_type)
-    res = A.check_free_expansion(cfg, shared_tmp / cell_type)
-    assert res["status"] == "completed"
-    assert abs(res["J"][0] / res["J"][1] - 1) < 1e-9
-    assert abs(res["green_strain_norm"][0] / res["green_strain_norm"][1] - 1) < 1e-8
-    assert res["cauchy_stress_norm"][0] < 1e-8 * res["stress_scale"]
-
-
-def test_mixed_tangent_is_the_derivative_of_the_residual():
-    """Taylor test in random directions of u, ϑ, Θ and p at a deformed, heated state."""
-    cfg = config_from_dict(small_scene(physics={"volumetric": "mixed"}))
-    problem = build_problem(cfg, COMM)
-    rng = np.random.default_rng(11 + COMM.rank)
-    for f, s in ((problem.w, 1.0), (problem.w_n, 0.8)):
-        deformed_heated_state(problem, f, s)
-        f.x.array[problem._maps["Theta"]] = 1.0 - s * 0.05
-        f.x.array[problem._maps["p"]] = 0.3 * s
-        f.x.scatter_forward()
-    problem.set_time(0.5, 0.5)
-    dw = random_direction(problem, dict(u=1e-3, T=0.1, Theta=1e-3, p=1e-2), rng)
-    eps = [2.0 ** -k for k in range(6)]
-    res = taylor_test(problem.residual, problem.jacobian, problem.w, dw, eps,
-                      problem.field_blocks(), COMM)
-    for block in ("u", "T"):
-        assert min(res[block]["order1"]) >= 1.9, (block, res[block])
-        assert np.all(np.abs(np.array(res[block]["order0"]) - 1) < 0.1), (block, res[block])
-
-
-def test_mixed_state_checkpoint_is_independent_of_rank_count(shared_tmp):
-    """The Q2/P2 displacement's edge, face and cell dofs are keyed by node pairs: every
-    owned dof has a unique key, and a state saved on this partition loads on one rank."""
-    for cell in ("hexahedron", "tetrahedron"):
-        cfg = config_from_dict(small_scene(physics={"volumetric": "mixed"},
-                                           mesh={"cell_type": cell}))
-        problem = build_problem(cfg, COMM)
-        keys = StateKeys(problem.W)
-        x = _dof_points(problem)
-        problem.w.x.array[:] = x[:, 0] + 2 * x[:, 1] + 3 * x[:, 2] + 10 * x[:, 3]
-        d = shared_tmp / f"ck-mixed-{cell}"
-        save_checkpoint(d, keys, {"w": problem.w}, {"t": 1.0}, COMM)
-        all_keys = np.concatenate(COMM.allgather(keys.keys[keys.owned]))
-        assert len(np.unique(all_keys)) == len(all_keys) == problem.num_dofs()
-        if COMM.rank == 0:
-            self_p = build_problem(cfg, MPI.COMM_SELF)
-            load_checkpoint(d, StateKeys(self_p.W), {"w": self_p.w})
-            y = _dof_points(self_p)
-            want = y[:, 0] + 2 * y[:, 1] + 3 * y[:, 2] + 10 * y[:, 3]
-            assert np.allclose(self_p.w.x.array, want, atol=1e-12)
-        COMM.barrier()
+# (the Taylor test and the checkpoint keys: tests/test_stability.py, with F-bar)
 
 
 def test_mixed_removes_volumetric_locking():

@@ -4,8 +4,9 @@
   failed Newton solve, a NaN residual or an inverted element, bounds the cutbacks and
   then stops with a message naming time, step and reason; a stopped run keeps its
   results up to the last good step on disk.
-* ``physics.volumetric: fbar``: exact for homogeneous deformations, exact tangent,
-  checkpoints across rank counts, and no volumetric locking at ν = 0.4999.
+* ``physics.volumetric: fbar`` (and ``mixed`` where the test says so): exact for
+  homogeneous deformations, exact tangent, checkpoints across rank counts, and no
+  volumetric locking at ν = 0.4999.
 * ``physics.lumped_capacity``: a diagonal capacity matrix on hexahedra and tetrahedra,
   and the discrete maximum principle of a 1D thermal shock that the consistent matrix
   violates; ``physics.heat_quadrature: vertex``: an M-matrix and the maximum principle
@@ -337,50 +338,74 @@ def test_dt_grows_after_easy_steps():
 
 
 # ================================================================== F-bar
-def _nearly_incompressible_fbar(verification_case: str, cell_type: str):
-    """A verification config at ν = 0.4999 with F-bar (and the coupled LU it needs)."""
+def _nearly_incompressible(verification_case: str, cell_type: str, volumetric: str):
+    """A verification config at ν = 0.4999 with F-bar or the mixed option (and the coupled
+    LU they need; quadrature degree 4 for the mixed option's P2/Q2 displacement)."""
     cfg = load_config(CONFIGS / "verification" / f"{verification_case}.yaml")
+    q = 4 if volumetric == "mixed" else cfg.solver.quadrature_degree
     return replace(cfg, layers=tuple(replace(l, nu=0.4999) for l in cfg.layers),
-                   physics=replace(cfg.physics, volumetric="fbar"),
-                   solver=replace(cfg.solver, linear="mumps"),
+                   physics=replace(cfg.physics, volumetric=volumetric),
+                   solver=replace(cfg.solver, linear="mumps", quadrature_degree=q),
                    mesh=replace(cfg.mesh, cell_type=cell_type))
 
 
+#: relative tolerance of the exact homogeneous cases (the mixed option's Θ and p rows
+#: carry λ ≈ 1.7e4 N/mm² at ν = 0.4999, against μ = 3.4 N/mm²)
+_EXACT = {"fbar": 1e-9, "mixed": 1e-8}
+
+
+@pytest.mark.parametrize("volumetric", ["fbar", "mixed"])
 @pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
-def test_fbar_exact_for_homogeneous_compression(cell_type, shared_tmp):
-    """Confined compression to 70 % at 57 °C, ν = 0.4999: F-bar reproduces eq. 8."""
-    cfg = _nearly_incompressible_fbar("confined_compression", cell_type)
-    res = A.check_compression(cfg, shared_tmp / cell_type)
-    scale = max(abs(p) for p in res["P_closed"])
+def test_exact_for_homogeneous_compression(cell_type, volumetric, shared_tmp):
+    """Confined compression to 70 % at 57 °C, ν = 0.4999: F-bar and the mixed option
+    reproduce eq. 8 (J̄ = J; Θ = J and p = ∂Ψ_λ/∂Θ are constants of their spaces)."""
+    cfg = _nearly_incompressible("confined_compression", cell_type, volumetric)
+    res = A.check_compression(cfg, shared_tmp / f"{cell_type}-{volumetric}")
+    scale, tol = max(abs(p) for p in res["P_closed"]), _EXACT[volumetric]
     assert res["status"] == "completed"
-    assert res["P_max_abs_error"] < 1e-9 * scale
-    assert abs(res["top_force"][0] / res["top_force"][1] - 1) < 1e-9
+    assert res["P_max_abs_error"] < tol * scale
+    assert abs(res["top_force"][0] / res["top_force"][1] - 1) < tol
     assert abs(res["J"][0] / res["J"][1] - 1) < 1e-9
 
 
+@pytest.mark.parametrize("volumetric", ["fbar", "mixed"])
 @pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
-def test_fbar_exact_for_free_thermal_expansion(cell_type, shared_tmp):
+def test_exact_for_free_thermal_expansion(cell_type, volumetric, shared_tmp):
     """A free block heated by 30 K (T_initial ≠ ϑ_core, so J̄ starts at the average of
-    1/J_ϑ), ν = 0.4999: F-bar gives the closed-form stretch and no stress."""
-    cfg = _nearly_incompressible_fbar("free_expansion", cell_type)
-    res = A.check_free_expansion(cfg, shared_tmp / cell_type)
+    1/J_ϑ), ν = 0.4999: F-bar and the mixed option give the closed-form stretch and no
+    stress."""
+    cfg = _nearly_incompressible("free_expansion", cell_type, volumetric)
+    res = A.check_free_expansion(cfg, shared_tmp / f"{cell_type}-{volumetric}")
+    tol = _EXACT[volumetric]
     assert res["status"] == "completed"
     assert abs(res["J"][0] / res["J"][1] - 1) < 1e-9
-    assert abs(res["green_strain_norm"][0] / res["green_strain_norm"][1] - 1) < 1e-9
-    assert res["cauchy_stress_norm"][0] < 1e-9 * res["stress_scale"]
+    assert abs(res["green_strain_norm"][0] / res["green_strain_norm"][1] - 1) < tol
+    assert res["cauchy_stress_norm"][0] < tol * res["stress_scale"]
 
 
-def test_fbar_tangent_is_the_derivative_of_the_residual():
-    """Taylor test in random directions of u, ϑ and J̄ at a deformed, heated state."""
-    cfg = config_from_dict(small_scene(physics={"volumetric": "fbar"}))
+#: the volume fields of each option: (value set apart from J in the state, at scale s;
+#: size of the random direction)
+_VOLUME_FIELDS = {"fbar": {"Jbar": (lambda s: 1.0 - s * 0.05, 1e-3)},
+                  "mixed": {"Theta": (lambda s: 1.0 - s * 0.05, 1e-3),
+                            "p": (lambda s: 0.3 * s, 1e-2)}}
+
+
+@pytest.mark.parametrize("volumetric", ["fbar", "mixed"])
+def test_tangent_is_the_derivative_of_the_residual(volumetric):
+    """Taylor test in random directions of u, ϑ and the volume fields (J̄; Θ and p) at a
+    deformed, heated state."""
+    cfg = config_from_dict(small_scene(physics={"volumetric": volumetric}))
     problem = build_problem(cfg, COMM)
     rng = np.random.default_rng(7 + COMM.rank)
+    fields = _VOLUME_FIELDS[volumetric]
     for f, s in ((problem.w, 1.0), (problem.w_n, 0.8)):
-        deformed_heated_state(problem, f, s)  # u and ϑ; J̄ set apart from J:
-        f.x.array[problem._maps["Jbar"]] = 1.0 - s * 0.05
+        deformed_heated_state(problem, f, s)  # u and ϑ; the volume fields apart from J:
+        for name, (value, _) in fields.items():
+            f.x.array[problem._maps[name]] = value(s)
         f.x.scatter_forward()
     problem.set_time(0.5, 0.5)
-    dw = random_direction(problem, dict(u=1e-3, T=0.1, Jbar=1e-3), rng)
+    dw = random_direction(problem, dict(u=1e-3, T=0.1, **{k: v[1] for k, v in fields.items()}),
+                          rng)
     eps = [2.0 ** -k for k in range(6)]
     res = taylor_test(problem.residual, problem.jacobian, problem.w, dw, eps,
                       problem.field_blocks(), COMM)
@@ -389,10 +414,14 @@ def test_fbar_tangent_is_the_derivative_of_the_residual():
         assert np.all(np.abs(np.array(res[block]["order0"]) - 1) < 0.1), (block, res[block])
 
 
-def test_fbar_state_checkpoint_is_independent_of_rank_count(shared_tmp):
-    """J̄ (DG0 on hexahedra, P1 on tetrahedra) is keyed by cell / node input index."""
+@pytest.mark.parametrize("volumetric", ["fbar", "mixed"])
+def test_state_checkpoint_is_independent_of_rank_count(volumetric, shared_tmp):
+    """J̄ (DG0 on hexahedra, P1 on tetrahedra) is keyed by cell / node input index; the
+    mixed option's P2/Q2 displacement by node at the vertices and by node pair at its
+    edge, face and cell dofs: every owned dof has a unique key, and a state saved on this
+    partition loads on one rank."""
     for cell in ("hexahedron", "tetrahedron"):
-        data = small_scene(physics={"volumetric": "fbar"}, mesh={"cell_type": cell})
+        data = small_scene(physics={"volumetric": volumetric}, mesh={"cell_type": cell})
         cfg = config_from_dict(data)
         problem = build_problem(cfg, COMM)
         keys = StateKeys(problem.W)
@@ -400,7 +429,7 @@ def test_fbar_state_checkpoint_is_independent_of_rank_count(shared_tmp):
         x = _dof_points(problem)
         for f in (problem.w, problem.w_n, problem.w_nm1):
             f.x.array[:] = x[:, 0] + 2 * x[:, 1] + 3 * x[:, 2] + 10 * x[:, 3]
-        d = shared_tmp / f"ck-{cell}"
+        d = shared_tmp / f"ck-{cell}-{volumetric}"
         save_checkpoint(d, keys, {"w": problem.w}, {"t": 1.0}, COMM)
         all_keys = np.concatenate(COMM.allgather(keys.keys[keys.owned]))
         assert len(np.unique(all_keys)) == len(all_keys) == problem.num_dofs()

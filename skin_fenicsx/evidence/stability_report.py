@@ -33,7 +33,10 @@ def _run_line(run: dict) -> str:
     """One run: its command, then revision, date, ranks and load where recorded."""
     if "revision" not in run:
         return run["command"]
-    load = run["load"]
+    load = run.get("load")
+    if load is None:
+        return (f"{run['command']}\n    # revision {run['revision']}; {run['date']}; "
+                f"{run['ranks']} rank(s); load not recorded")
     return (f"{run['command']}\n    # revision {run['revision']}; {run['date']}; "
             f"{run['ranks']} rank(s); 1-min load average {load['min']:.2f} to "
             f"{load['max']:.2f} (mean {load['mean']:.2f}) on {load['cores']} cores")
