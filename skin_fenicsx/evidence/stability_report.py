@@ -98,15 +98,18 @@ def _mixed_findings(cases: dict) -> list[str]:
     parts = []
     for k, r in mx:
         std = cases.get(k[:-6], {})
-        ratio = f", {r['wall'] / std['wall']:.1f}× the standard run's wall time" \
-            if std.get("wall") else ""
-        parts.append(f"{r['title']}: {r['status']} at t = {r['t_final']:.4g} s, min J "
-                     f"{r['min_J']:.2g}, ϑ {r.get('T_min_C', float('nan')):.2f} to "
-                     f"{r.get('T_max_C', float('nan')):.2f} °C, {r['dofs']} dofs{ratio}")
+        against = f" (standard: min J {std['min_J']:.2g}, {std['cutbacks']} cutbacks)" \
+            if "min_J" in std else ""
+        parts.append(f"{r['title']}: {r['status']} at t = {r['t_final']:.4g} s, "
+                     f"{r['cutbacks']} cutbacks, min J {r['min_J']:.2g}{against}, ϑ "
+                     f"{r.get('T_min_C', float('nan')):.2f} to "
+                     f"{r.get('T_max_C', float('nan')):.2f} °C, {r['dofs']} dofs")
     return [f"- The mixed formulation (`physics.volumetric: mixed`, Q2/P2 displacement with "
             f"P1/Q1 dilatation and pressure, coupled LU): {len(done)} of {len(mx)} runs reach "
             f"the end; largest violation of the widened data {viol:.3g} K. " +
-            "; ".join(parts) + "."]
+            "; ".join(parts) + ". Its cost against the standard formulation, measured in "
+            "one pair of runs, is in docs/performance.md (the wall times here come from "
+            "runs with other rank counts and loads)."]
 
 
 def _coupling_finding() -> list[str]:
