@@ -1078,9 +1078,9 @@ def known_risks(cfg: Config) -> list[str]:
     pressed = p.mechanics and cfg.indenter.depth > 0
     if pressed and p.volumetric == "fbar" and nu_max >= 0.4999:
         out.append(f"physics.volumetric = fbar with ν up to {nu_max:g}: the paper's scene "
-                   "stopped at t = 0.8 s with Newton's domain guard and at the load reversal "
-                   "(t = 25.3 s, min J 1e-5) without it in docs/stability.md; the standard "
-                   "formulation runs but locks; physics.volumetric: mixed serves there")
+                   "stopped between t = 0.8 s and 48.5 s from run to run, J collapsing at "
+                   "a point inside a cell (docs/stability.md, docs/volume_anatomy.md); the "
+                   "standard formulation runs but locks; physics.volumetric: mixed runs it")
     if pressed and p.volumetric == "fbar" and cfg.indenter.depth >= 5.0:
         out.append(f"physics.volumetric = fbar with indenter.depth = {cfg.indenter.depth:g} "
                    "mm: the 5 mm indentation stopped at t = 21.2 s in docs/stability.md")

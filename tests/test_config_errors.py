@@ -167,7 +167,7 @@ def test_cli_validate_accepts_a_good_config(tmp_path):
 
 
 @pytest.mark.parametrize("change, expect", [
-    ({"physics": {"volumetric": "fbar"}, "nu": 0.4999}, "load reversal"),
+    ({"physics": {"volumetric": "fbar"}, "nu": 0.4999}, "collapsing"),
     ({"physics": {"volumetric": "fbar"}, "indenter": {"depth": 5.0}}, "5 mm indentation"),
     ({"nu": 0.499}, "lock"),
     ({}, None),
