@@ -210,6 +210,7 @@ class ManufacturedProblem:
         if scheme not in ("be", "bdf2") or (scheme == "bdf2" and mode != "temporal"):
             raise ValueError(f"scheme {scheme!r}: 'be', or 'bdf2' in temporal mode")
         self.mesh, self.exact, self.mode, self.params = mesh, exact, mode, params
+        self.p_scale = params.E / (2 * (1 + params.nu))  # the mixed option's pressure scale
         self.scheme, self._dt_prev = scheme, None
         self.t_old, self.t_new, self.dt = self._const(t0), self._const(t0 + dt), self._const(dt)
         self._spaces()
@@ -313,8 +314,6 @@ class ManufacturedProblem:
         parts, tests = ufl.split(self.w), ufl.TestFunctions(self.W)
         Theta_n = ufl.split(self.w_n)[2] if self.mode == "temporal" else \
             ufl.det(ufl.Identity(3) + ufl.grad(previous[0]))
-        p = self.params
-        self.p_scale = p.E / (2 * (1 + p.nu))
         return MixedFields(parts[2], Theta_n, parts[3], tests[2], tests[3], self.p_scale,
                            ufl.split(self.w_nm1)[2])
 
