@@ -50,7 +50,8 @@ from .report import ROOT, revision
 __all__ = ["Case", "CASES", "Plan", "FULL", "QUICK", "SECTIONS", "base_scene", "with_sections",
            "all_layers", "one_layer", "case_scene", "reference_scene", "temperature_bounds",
            "violation", "temperature_summary", "probe_distance", "punch_force_error",
-           "coupling_number", "Monitor", "run_case", "run_cases", "punch_scene", "punch_force",
+           "coupling_number", "Monitor", "run_observed", "run_case", "run_cases", "punch_scene",
+           "punch_force",
            "run_locking", "SHOCK_MESHES", "SHOCK_SCHEMES", "shock_scene", "mmatrix_check",
            "run_shock", "LoadSampler",
            "run_sections", "check_request", "command_line", "LOCK_NU", "SHOCK_DT"]
@@ -627,6 +628,31 @@ class Monitor(Observer):
 
 
 # ------------------------------------------------------------- the runners
+def run_observed(cfg, make_observers, comm=MPI.COMM_WORLD) -> dict:
+    """Build a scene's problem and solvers, step it to the end with the observers that
+    ``make_observers(problem)`` returns; never raises on non-convergence.
+
+    Returns
+    -------
+    dict
+        ``problem``, ``observers``, ``status`` (converged/failed), ``message``,
+        ``last_cutbacks`` (of the step that ended a failed run) and ``wall`` (s).
+    """
+    wall0 = time.perf_counter()
+    problem = build_problem(cfg, comm)
+    newton, stepper = build_solvers(problem, cfg, comm)
+    observers = list(make_observers(problem))
+    status, message, last_cutbacks = "converged", "", 0
+    try:
+        stepper.run(0.0, cfg.time.dt_initial, observers=observers)
+    except ConvergenceFailure as exc:
+        status, message, last_cutbacks = "failed", str(exc), exc.cutbacks or 0
+    finally:
+        newton.destroy()
+    return dict(problem=problem, observers=observers, status=status, message=message,
+                last_cutbacks=last_cutbacks, wall=time.perf_counter() - wall0)
+
+
 def run_case(data: dict, comm=MPI.COMM_WORLD) -> dict:
     """Run one scene dict through the real solver path; never raises on non-convergence.
 
@@ -647,22 +673,14 @@ def run_case(data: dict, comm=MPI.COMM_WORLD) -> dict:
         ``T_min_at`` (x, y, depth of the coldest node, mm).
     """
     cfg = config_from_dict(data)
-    wall0 = time.perf_counter()
-    problem = build_problem(cfg, comm)
-    newton, stepper = build_solvers(problem, cfg, comm)
-    mon, stats = Monitor(problem, cfg), RunStatistics()
-    status, message, last_cutbacks = "converged", "", 0
-    try:
-        stepper.run(0.0, cfg.time.dt_initial, observers=[stats, mon])
-    except ConvergenceFailure as exc:
-        status, message, last_cutbacks = "failed", str(exc), exc.cutbacks or 0
-    finally:
-        newton.destroy()
+    run = run_observed(cfg, lambda problem: [RunStatistics(), Monitor(problem, cfg)], comm)
+    problem, (stats, mon) = run["problem"], run["observers"]
+    status, message, last_cutbacks = run["status"], run["message"], run["last_cutbacks"]
     s = stats.stats
     out = dict(status=status, message=message, t_final=stats.t, steps=s["steps"],
                newton=s["newton"], cutbacks=s["cutbacks"] + last_cutbacks, min_J=s["min_J"],
                dofs=problem.num_dofs(), cells=problem.geometry.num_cells(),
-               wall=time.perf_counter() - wall0, cold_K=mon.cold, hot_K=mon.hot,
+               wall=run["wall"], cold_K=mon.cold, hot_K=mon.hot,
                t_end=cfg.time.t_end, t_press=cfg.indenter.t_press,
                probe_labels=probe_labels(cfg), rows=mon.rows)
     summary = temperature_summary(np.array(mon.rows) if mon.rows else np.zeros((0, 2)),

@@ -14,7 +14,6 @@ so that where a run stops does not depend on the machine's load) and writes
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 import ufl
@@ -24,8 +23,6 @@ from mpi4py import MPI
 from .. import compat
 from ..constitutive import thermal_volume_change
 from ..observers import Observer
-from ..scene import build_problem, build_solvers
-from ..stepping import ConvergenceFailure
 
 __all__ = ["VolumeSpread", "run_anatomy", "CASES"]
 
@@ -101,24 +98,17 @@ def run_anatomy(data: dict, comm=MPI.COMM_WORLD) -> dict:
         index) and ``rows`` of the observer.
     """
     from ..config import config_from_dict
-    from .stability import with_sections
+    from .stability import run_observed, with_sections
 
     # the preconditioner's refresh by iteration count, not by measured wall time: a run
     # at the edge of convergence then stops at the same step every time
     cfg = config_from_dict(with_sections(data, solver={"refresh": "its"}))
-    wall0 = time.perf_counter()
-    problem = build_problem(cfg, comm)
-    newton, stepper = build_solvers(problem, cfg, comm)
-    spread = VolumeSpread(problem, cfg.solver.quadrature_degree)
-    status, message = "converged", ""
-    try:
-        stepper.run(0.0, cfg.time.dt_initial, observers=[spread])
-    except ConvergenceFailure as exc:
-        status, message = "failed", str(exc)
-    finally:
-        newton.destroy()
-    return dict(status=status, message=message, t_final=float(problem.t),
-                wall=time.perf_counter() - wall0, dofs=problem.num_dofs(),
+    run = run_observed(cfg, lambda problem: [VolumeSpread(problem,
+                                                          cfg.solver.quadrature_degree)],
+                       comm)
+    problem, (spread,) = run["problem"], run["observers"]
+    return dict(status=run["status"], message=run["message"], t_final=float(problem.t),
+                wall=run["wall"], dofs=problem.num_dofs(),
                 layers=list(problem.geometry.layer_names), rows=spread.rows)
 
 
