@@ -213,6 +213,10 @@ class MeshSpec:
                              "through each layer) times 2^k, graded spacings subdivided "
                              "(outer_progression^(1/2^k)), so every node of level k is a "
                              "node of level k+1 (hexahedra; tetrahedra are meshed anew)")
+    degree: int = param(1, choices=(1, 2),
+                        help="polynomial degree of u and ϑ: 1 (P1/Q1) or 2 (P2 on tetrahedra, "
+                             "Q2 on hexahedra; volumetric standard, Gauss heat quadrature, "
+                             "quadrature degree 4 or more)")
     file: str | None = param(None, resolves="none: the block is built by gmsh",
                              help="read this .msh file instead (relative to the config file)")
 
@@ -388,8 +392,8 @@ class SolverSpec:
                         help="linear solver stack (docs/performance.md)")
     quadrature_degree: int = param(2, check=Check(lambda v: 1 <= v <= 8, "must lie in 1..8"),
                                    help="quadrature degree of the forms (4 when not given "
-                                        "with physics.volumetric: mixed, whose Q2/P2 "
-                                        "displacement needs at least 4)")
+                                        "with physics.volumetric: mixed or mesh.degree: 2, "
+                                        "whose Q2/P2 fields need at least 4)")
     rtol: float = param(1e-8, check=POSITIVE,
                         help="Newton: per field, relative to the first residual")
     atol_u: float = param(1e-8, unit="N", check=POSITIVE,
@@ -660,7 +664,7 @@ def _check(r: _Reader, key: str, value: Any, meta: Mapping[str, Any]):
     if meta["unit"] == CELSIUS and value <= -KELVIN:
         r.fail(key, value, "temperature in °C is at or below absolute zero (-273.15)")
     if meta["choices"] and value not in meta["choices"]:
-        r.fail(key, value, "must be one of " + ", ".join(meta["choices"]))
+        r.fail(key, value, "must be one of " + ", ".join(map(str, meta["choices"])))
     if meta["check"] is not None and not meta["check"].test(value):
         r.fail(key, value, meta["check"].why)
 
@@ -787,8 +791,7 @@ def _indenter(c: SimpleNamespace):
 
 def _physics(c: SimpleNamespace):
     """At least one of `physics.mechanics` and `physics.temperature`; `physics.volumetric:
-    fbar` or `mixed` needs mechanics; `mixed` takes `solver.quadrature_degree` 4 unless
-    given, and refuses less; `physics.lumped_capacity` needs temperature."""
+    fbar` or `mixed` needs mechanics; `physics.lumped_capacity` needs temperature."""
     p = c.physics
     if not (p.mechanics or p.temperature):
         _rule_fail(c, "physics", dict(c.raw.get("physics") or {}),
@@ -796,16 +799,38 @@ def _physics(c: SimpleNamespace):
     if p.volumetric in ("fbar", "mixed") and not p.mechanics:
         _rule_fail(c, "physics.volumetric", p.volumetric,
                    f"{p.volumetric} needs physics.mechanics: true")
-    if p.volumetric == "mixed":
+    if p.lumped_capacity and not p.temperature:
+        _rule_fail(c, "physics.lumped_capacity", True, "needs physics.temperature: true")
+
+
+def _degree(c: SimpleNamespace):
+    """Q2/P2 fields (`physics.volumetric: mixed`, `mesh.degree: 2`) take
+    `solver.quadrature_degree` 4 unless given, and refuse less; `mesh.degree: 2` needs
+    volumetric standard, Gauss heat quadrature and consistent capacity, and not the
+    multigrid blocks."""
+    p, degree = c.physics, c.mesh.degree
+    if degree == 2:
+        for key, value, ok, why in (
+                ("physics.volumetric", p.volumetric, p.volumetric == "standard",
+                 "mesh.degree: 2 is built for the standard formulation (F-bar's J̄ and the "
+                 "mixed option's Θ, p have their own elements)"),
+                ("physics.heat_quadrature", p.heat_quadrature, p.heat_quadrature == "gauss",
+                 "the vertex rule needs P1/Q1 temperature (mesh.degree: 1)"),
+                ("physics.lumped_capacity", p.lumped_capacity, not p.lumped_capacity,
+                 "vertex lumping of P2/Q2 gives zero or negative masses; use mesh.degree: 1"),
+                ("solver.blocks", c.solver.blocks, c.solver.blocks != "mg",
+                 "multigrid reads its levels off the lattice of P1/Q1 nodes; use direct")):
+            if not ok:
+                _rule_fail(c, key, value, why)
+    if p.volumetric == "mixed" or degree == 2:
+        what = "physics.volumetric: mixed" if degree == 1 else "mesh.degree: 2"
         given = (c.raw.get("solver") or {}).get("quadrature_degree")
         if given is None:
             c.solver.quadrature_degree = 4
         elif c.solver.quadrature_degree < 4:
-            _rule_fail(c, "solver.quadrature_degree", given, "physics.volumetric: mixed has "
-                       "a Q2/P2 displacement, which needs degree 4 or more (2 leaves "
-                       "hourglass modes on hexahedra)")
-    if p.lumped_capacity and not p.temperature:
-        _rule_fail(c, "physics.lumped_capacity", True, "needs physics.temperature: true")
+            _rule_fail(c, "solver.quadrature_degree", given, f"{what} has a Q2/P2 field, "
+                       "which needs degree 4 or more (2 leaves hourglass modes on "
+                       "hexahedra)")
 
 
 def _time(c: SimpleNamespace):
@@ -839,7 +864,7 @@ def _solver_stack(c: SimpleNamespace):
     if s.blocks == "auto":
         big = _estimated_dofs(c) > MG_CROSSOVER_DOFS
         s.blocks = "mg" if s.linear == "fieldsplit" and _lattice_mesh(c) and big \
-            and p.mechanics else "direct"
+            and p.mechanics and c.mesh.degree == 1 else "direct"
 
 
 def _lattice_mesh(c: SimpleNamespace) -> bool:
@@ -960,7 +985,7 @@ def _sensitivity(c: SimpleNamespace):
 #: The rules between keys, applied in this order after every key has been read: they
 #: resolve the sentinel defaults and check what no single key can.
 RULES: tuple[Callable[[SimpleNamespace], None], ...] = (
-    _top_defaults, _mesh_file, _mesh_grading, _indenter, _physics, _time, _solver_stack,
+    _top_defaults, _mesh_file, _mesh_grading, _indenter, _physics, _time, _solver_stack, _degree,
     _solver_compatible, _output, _damage, _sensitivity)
 
 

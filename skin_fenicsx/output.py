@@ -159,18 +159,11 @@ class FieldWriter:
         self.file = io.XDMFFile(comm, str(path), "w")
         self.file.write_mesh(mesh)
         compat.write_meshtags(self.file, problem.geometry.cell_tags, mesh)
-        T = problem.temperature()
-        self.T_C = fem.Function(T.function_space, name="temperature_C") if T is not None else None
-        u = problem.displacement()
-        # XDMF takes fields of the mesh's degree: a P2/Q2 u (mixed option) is written at
-        # the nodes, interpolated into P1/Q1
-        self.u_nodes = None
-        if u is not None and compat.element_degree(u.function_space) > 1:
-            el = compat.lagrange_element(compat.cell_name(mesh), 1, shape=(3,))
-            self.u_nodes = fem.Function(compat.function_space(mesh, el), name="displacement")
-        omega = getattr(problem, "omega", None)  # the damage Ω, written as log10 Ω
-        self.log_omega = fem.Function(omega.function_space, name="log10_omega") \
-            if omega is not None else None
+        # XDMF takes fields of the mesh's degree: P2/Q2 ones (mixed option, mesh.degree: 2)
+        # are written at the nodes, interpolated into P1/Q1
+        self.u_out = self._nodal_function(problem.displacement(), "displacement")
+        self.T_C = self._nodal_function(problem.temperature(), "temperature_C")
+        self.log_omega = self._nodal_function(getattr(problem, "omega", None), "log10_omega")
         self.cell_fields = {}
         if problem.fields.u_space is not None:
             V0 = problem.V0
@@ -241,21 +234,35 @@ class FieldWriter:
             out["max_temperature_C"] = _reduce(mesh.comm, arr, MPI.MAX) - KELVIN
         return out
 
+    def _nodal_function(self, f, name: str):
+        """The function that carries ``f`` into the XDMF (None for None): on ``f``'s space
+        if it is P1/Q1, else on P1/Q1 (its values at the mesh nodes)."""
+        if f is None:
+            return None
+        space = f.function_space
+        if compat.element_degree(space) > 1:
+            mesh = self.problem.mesh
+            el = compat.lagrange_element(compat.cell_name(mesh), 1, shape=f.ufl_shape)
+            space = compat.function_space(mesh, el)
+        return fem.Function(space, name=name)
+
+    def _write_nodal(self, out, f, t: float, transform=None) -> None:
+        if out.function_space is f.function_space:
+            out.x.array[:] = f.x.array
+        else:
+            out.interpolate(f)
+        if transform is not None:
+            out.x.array[:] = transform(out.x.array)
+        self.file.write_function(out, t)
+
     def write(self, t: float, cells: dict | None = None) -> None:
         """Append the fields at time t (``cells``: current :meth:`cell_values`, if known)."""
-        u = self.problem.displacement()
-        if u is not None and self.u_nodes is not None:
-            self.u_nodes.interpolate(u)
-            u = self.u_nodes
-        if u is not None:
-            self.file.write_function(u, t)
-        T = self.problem.temperature()
-        if T is not None:
-            self.T_C.x.array[:] = T.x.array - KELVIN
-            self.file.write_function(self.T_C, t)
+        if self.u_out is not None:
+            self._write_nodal(self.u_out, self.problem.displacement(), t)
+        if self.T_C is not None:
+            self._write_nodal(self.T_C, self.problem.temperature(), t, lambda a: a - KELVIN)
         if self.log_omega is not None:
-            self.log_omega.x.array[:] = log10_omega(self.problem.omega.x.array)
-            self.file.write_function(self.log_omega, t)
+            self._write_nodal(self.log_omega, self.problem.omega, t, log10_omega)
         cells = self.cell_values() if cells is None else cells
         for fn in cells.values():
             self.file.write_function(fn, t)

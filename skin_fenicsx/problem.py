@@ -99,12 +99,14 @@ class SkinProblem:
 
     # ------------------------------------------------------------------ set-up
     def _spaces(self, ph, cell: str):
-        """The state space W and its fields: u (P1/Q1; P2/Q2 with the mixed option), ϑ
-        (P1/Q1), then J̄ of F-bar or the dilatation Θ and pressure p of the mixed option."""
+        """The state space W and its fields: u (of ``mesh.degree``; P2/Q2 with the mixed
+        option), ϑ (of ``mesh.degree``), then J̄ of F-bar or the dilatation Θ and pressure p
+        (P1/Q1) of the mixed option."""
         self._fbar = ph.mechanics and ph.volumetric == "fbar"
         self._mixed = ph.mechanics and ph.volumetric == "mixed"
-        el_u = compat.lagrange_element(cell, 2 if self._mixed else 1, shape=(3,))
-        el_T = compat.lagrange_element(cell, 1)
+        degree = self.cfg.mesh.degree
+        el_u = compat.lagrange_element(cell, 2 if self._mixed else degree, shape=(3,))
+        el_T = compat.lagrange_element(cell, degree)
         extra = []  # (name, element) of the fields after u (and ϑ)
         if self._fbar:  # J̄: cell means on hexahedra, nodal on tetrahedra
             self._J_cellwise = cell == "hexahedron"

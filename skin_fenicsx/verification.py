@@ -200,10 +200,12 @@ class ManufacturedProblem:
     def __init__(self, mesh, exact=smooth_solution, mode="spatial", dt=1.0, t0=0.0,
                  quadrature_degree=2, params: MMSParameters = MMS_PARAMETERS,
                  sw: Switches = ALL_TERMS, solver: SolverSpec = MMS_SOLVER,
-                 scheme: str = "be", volumetric: str = "standard"):
+                 scheme: str = "be", volumetric: str = "standard", degree: int = 1):
         if volumetric not in ("standard", "mixed"):
             raise ValueError(f"volumetric {volumetric!r} is not 'standard' or 'mixed'")
-        self.mixed = volumetric == "mixed"
+        if degree not in (1, 2) or (degree == 2 and volumetric != "standard"):
+            raise ValueError(f"degree {degree!r}: 1, or 2 with volumetric 'standard'")
+        self.mixed, self.degree = volumetric == "mixed", degree
         sw = replace(sw, volumetric=volumetric)
         if mode not in ("spatial", "temporal"):
             raise ValueError(f"mode {mode!r} is not 'spatial' or 'temporal'")
@@ -237,11 +239,11 @@ class ManufacturedProblem:
         return fem.Constant(self.mesh, PETSc.ScalarType(value))
 
     def _spaces(self):
-        """The mixed P1/Q1 space (u, ϑ) (mixed option: P2/Q2 u, P1/Q1 ϑ, Θ, p), its
+        """The mixed space (u, ϑ) of the degree (mixed option: P2/Q2 u, P1/Q1 ϑ, Θ, p), its
         functions and collapsed sub-spaces."""
         cell = compat.cell_name(self.mesh)
-        el_u = compat.lagrange_element(cell, 2 if self.mixed else 1, shape=(3,))
-        el_T = compat.lagrange_element(cell, 1)
+        el_u = compat.lagrange_element(cell, 2 if self.mixed else self.degree, shape=(3,))
+        el_T = compat.lagrange_element(cell, self.degree)
         els = [el_u, el_T] + ([el_T, el_T] if self.mixed else [])
         self.W = W = compat.function_space(self.mesh, compat.mixed_element(els))
         self.w, self.w_n, self.w_nm1 = fem.Function(W), fem.Function(W), fem.Function(W)
@@ -446,12 +448,13 @@ def unit_cube(n: int, cell_type: str, comm=MPI.COMM_WORLD):
 def spatial_level(n: int, cell_type: str, quadrature_degree: int = 2, comm=MPI.COMM_WORLD,
                   dt: float = 1.0, exact=smooth_solution, params: MMSParameters = MMS_PARAMETERS,
                   solver: SolverSpec = MMS_SOLVER, volumetric: str = "standard",
-                  guess: str = "previous") -> dict:
+                  guess: str = "previous", degree: int = 1) -> dict:
     """One MMS step on the unit cube of n³ (hex) or 6n³ (tet) cells: errors and sizes
-    (``volumetric``, ``guess``: see :class:`ManufacturedProblem` and its ``step``)."""
+    (``volumetric``, ``guess``, ``degree``: see :class:`ManufacturedProblem` and its
+    ``step``)."""
     prob = ManufacturedProblem(unit_cube(n, cell_type, comm), exact, mode="spatial", dt=dt,
                                quadrature_degree=quadrature_degree, params=params,
-                               solver=solver, volumetric=volumetric)
+                               solver=solver, volumetric=volumetric, degree=degree)
     try:
         res = prob.step(dt, guess)
         row = dict(n=n, h=1.0 / n, dofs=prob.W.dofmap.index_map.size_global

@@ -414,14 +414,16 @@ def test_tangent_is_the_derivative_of_the_residual(volumetric):
         assert np.all(np.abs(np.array(res[block]["order0"]) - 1) < 0.1), (block, res[block])
 
 
-@pytest.mark.parametrize("volumetric", ["fbar", "mixed"])
-def test_state_checkpoint_is_independent_of_rank_count(volumetric, shared_tmp):
+@pytest.mark.parametrize("variant", ["fbar", "mixed", "degree2"])
+def test_state_checkpoint_is_independent_of_rank_count(variant, shared_tmp):
     """J̄ (DG0 on hexahedra, P1 on tetrahedra) is keyed by cell / node input index; the
-    mixed option's P2/Q2 displacement by node at the vertices and by node pair at its
-    edge, face and cell dofs: every owned dof has a unique key, and a state saved on this
-    partition loads on one rank."""
+    P2/Q2 fields (the mixed option's displacement; u and ϑ of mesh.degree: 2) by node at
+    the vertices and by node pair at their edge, face and cell dofs: every owned dof has
+    a unique key, and a state saved on this partition loads on one rank."""
     for cell in ("hexahedron", "tetrahedron"):
-        data = small_scene(physics={"volumetric": volumetric}, mesh={"cell_type": cell})
+        sections = dict(mesh={"cell_type": cell, "degree": 2}) if variant == "degree2" \
+            else dict(physics={"volumetric": variant}, mesh={"cell_type": cell})
+        data = small_scene(**sections)
         cfg = config_from_dict(data)
         problem = build_problem(cfg, COMM)
         keys = StateKeys(problem.W)
@@ -429,7 +431,7 @@ def test_state_checkpoint_is_independent_of_rank_count(volumetric, shared_tmp):
         x = _dof_points(problem)
         for f in (problem.w, problem.w_n, problem.w_nm1):
             f.x.array[:] = x[:, 0] + 2 * x[:, 1] + 3 * x[:, 2] + 10 * x[:, 3]
-        d = shared_tmp / f"ck-{cell}-{volumetric}"
+        d = shared_tmp / f"ck-{cell}-{variant}"
         save_checkpoint(d, keys, {"w": problem.w}, {"t": 1.0}, COMM)
         all_keys = np.concatenate(COMM.allgather(keys.keys[keys.owned]))
         assert len(np.unique(all_keys)) == len(all_keys) == problem.num_dofs()
