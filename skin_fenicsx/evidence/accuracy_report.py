@@ -133,7 +133,8 @@ def _case_label(case: cv.Case) -> str:
     return f"{case.mesh} level {case.level}, {case.scheme.upper()}, {step}" + \
         (", lumped capacity" if case.lumped else "") + \
         (", vertex-rule heat terms" if case.heat == "vertex" else "") + \
-        (", Kuhn tetrahedra" if case.kuhn else "")
+        (", Kuhn tetrahedra" if case.kuhn else "") + \
+        (", degree 2" if case.degree == 2 else "")
 
 
 def _mesh_lines(analyses) -> list[str]:

@@ -46,7 +46,7 @@ from .report import ROOT
 
 __all__ = ["Case", "Study", "STUDIES", "run_case", "run_study", "Ladder", "ladder",
            "extrapolate", "Reference", "reference", "case_error", "stress_values",
-           "STRESS_KEYS", "interp_curves", "BASES"]
+           "STRESS_KEYS", "interp_curves", "BASES", "load_reference"]
 
 log = logs.get_logger("bench")
 
@@ -88,6 +88,7 @@ class Case:
     lumped: bool = False  # physics.lumped_capacity
     heat: str = "gauss"  # physics.heat_quadrature
     kuhn: bool = False  # Kuhn tetrahedra of the same box grid instead of its hexahedra
+    degree: int = 1  # mesh.degree: P1/Q1 or P2/Q2 u and ϑ
 
     @property
     def name(self) -> str:
@@ -98,7 +99,7 @@ class Case:
         end = "" if self.t_end == 50.0 else f"_to{self.t_end:g}"
         return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}" + \
             ("_lumped" if self.lumped else "") + ("_vertex" if self.heat == "vertex" else "") + \
-            ("_kuhn" if self.kuhn else "")
+            ("_kuhn" if self.kuhn else "") + ("_deg2" if self.degree == 2 else "")
 
     def overrides(self, stress_times) -> list[str]:
         """The ``--set`` arguments of the case."""
@@ -121,6 +122,7 @@ class Case:
         out += ["physics.lumped_capacity=true"] if self.lumped else []
         out += [f"physics.heat_quadrature={self.heat}"] if self.heat != "gauss" else []
         out += ["mesh.cell_type=tetrahedron", "mesh.tetrahedra=kuhn"] if self.kuhn else []
+        out += [f"mesh.degree={self.degree}"] if self.degree != 1 else []
         return out + ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
 
 
@@ -273,7 +275,8 @@ def run_study(study: Study, base: Path, ranks: int, force: bool = False) -> Path
 # ------------------------------------------------------------------------ analysis
 def interp_curves(curves: ProbeCurves, t: np.ndarray, stops=(25.0,)) -> np.ndarray:
     """values[time, probe] at ``t``: monotone cubic (PCHIP) interpolation of the run's
-    curves within each load stage (the stages meet at ``stops``, where every run lands)."""
+    curves within each load stage (the stages meet at ``stops``, where every run lands);
+    NaN outside the run's times."""
     from scipy.interpolate import PchipInterpolator
 
     out = np.full((len(t), len(curves.labels)), np.nan)
@@ -282,7 +285,8 @@ def interp_curves(curves: ProbeCurves, t: np.ndarray, stops=(25.0,)) -> np.ndarr
         src = (curves.t >= lo - 1e-9) & (curves.t <= hi + 1e-9)
         dst = (t >= lo - 1e-9) & (t <= hi + 1e-9)
         if src.sum() >= 2 and dst.any():
-            out[dst] = PchipInterpolator(curves.t[src], curves.values[src])(t[dst])
+            out[dst] = PchipInterpolator(curves.t[src], curves.values[src],
+                                         extrapolate=False)(t[dst])
     return out
 
 
@@ -422,6 +426,28 @@ def reference(study: Study, space: Ladder, tim: Ladder) -> Reference:
     return Reference(space.t, space.labels, curves, np.nanmax(err, axis=0),
                      np.nanmax(np.abs(cs), axis=0), np.nanmax(np.abs(ct), axis=0), ps, pt,
                      sv, se, sp)
+
+
+def load_reference(scene: str, folder: Path | None = None) -> Reference:
+    """The reference of ``scene`` as :mod:`~skin_fenicsx.evidence.accuracy_report` stores
+    it (``docs/reference/<scene>_probes.csv`` and ``_stress.csv``): curves, their error
+    estimate, the stress measures and theirs (corrections and orders are not stored: NaN).
+    """
+    folder = Path(folder) if folder is not None else ROOT / "docs" / "reference"
+    path = folder / f"{scene}_probes.csv"
+    lines = path.read_text().splitlines()
+    errors = dict(item.rsplit(" ", 1) for item in lines[0].split(": ", 1)[1].split(", "))
+    labels = tuple(h[len("dT_"):-len("_K")] for h in lines[1].split(",")[1:])
+    data = np.loadtxt(path, delimiter=",", skiprows=2, ndmin=2)
+    stress, stress_error = {}, {}
+    spath = folder / f"{scene}_stress.csv"
+    for row in spath.read_text().splitlines()[1:] if spath.is_file() else []:
+        key, t, value, rel = row.split(",")
+        stress[(key, float(t))], stress_error[(key, float(t))] = float(value), float(rel)
+    nan = np.full(len(labels), np.nan)
+    error = np.array([float(errors[k]) for k in labels])
+    return Reference(data[:, 0], labels, data[:, 1:], error, nan, nan, nan, nan, stress,
+                     stress_error, {k: (np.nan, np.nan) for k in stress})
 
 
 def case_error(run_dir: Path, ref: Reference) -> dict:
