@@ -106,3 +106,31 @@ def test_convergence_quick_runs(tmp_path):
     text = (tmp_path / "accuracy.md").read_text()
     assert "### Error of each configuration" in text and "tol_T 0.3 K" in text
     assert "### Do the space and time errors add?" in text
+
+
+def test_stored_reference_loads_back(synthetic, tmp_path):
+    """load_reference reads what write_report stores: curves, error estimates, stress."""
+    st, base, _, _ = synthetic
+    a = accuracy_report.analyse(st, base)
+    doc = tmp_path / "docs" / "accuracy.md"
+    accuracy_report.write_report([a], doc, "test", 1)
+    ref = cv.load_reference("scene", doc.parent / "reference")
+    assert ref.labels == a.ref.labels and np.allclose(ref.t, a.ref.t)
+    assert np.max(np.abs(ref.curves - a.ref.curves)) < 1e-6
+    assert np.allclose(ref.error, a.ref.error, rtol=2e-3, atol=1e-12)
+    assert ref.stress == pytest.approx(a.ref.stress, rel=1e-7)
+    row = cv.case_error(base / "scene" / st.configs[0].name, ref)
+    assert np.allclose(row["probe"], 0.05, atol=1e-5)
+
+
+@pytest.mark.serial  # the script starts mpirun itself
+def test_work_precision_quick_runs(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "work_precision.py"), "--quick",
+                        "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+                       timeout=900)
+    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    text = (tmp_path / "work_precision.md").read_text()
+    assert "### Scene `smoke`" in text and "degree 2" in text
+    rows = [line for line in text.splitlines() if line.startswith("| T level 0")]
+    assert len(rows) == 3 and all(" – | – |" not in row for row in rows)
+    assert (tmp_path / "work_precision.png").is_file()

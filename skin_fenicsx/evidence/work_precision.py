@@ -14,7 +14,6 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-
 from . import convergence as cv
 from .accuracy_report import TARGET_K, TARGET_REL, _case_label, _info
 from .report import fmt, revision, splice, stack_line, table
