@@ -61,8 +61,8 @@ STUDIES = {
 }
 
 #: Plot families: (label, marker) by scheme and step control.
-FAMILIES = {("be", False): ("backward Euler, fixed Δt", "s"),
-            ("bdf2", False): ("BDF2, fixed Δt", "^"),
+FAMILIES = {("be", False): ("backward Euler, fixed", "s"),
+            ("bdf2", False): ("BDF2, fixed", "^"),
             ("bdf2", True): ("BDF2, error control", "o")}
 
 
@@ -171,13 +171,16 @@ def plot(analyses: list[Analysis], png: Path) -> Path:
             fam = ("config", False) if c.config else (c.scheme, c.tol_T is not None)
             groups.setdefault((fam, c.degree, c.mesh, c.dt, c.tol_T), []).append(r)
         for i, ((fam, deg, mesh, dt, tol), rs) in enumerate(sorted(groups.items(), key=str)):
-            label, marker = FAMILIES.get(fam, ("accurate config", "*"))
-            setting = "" if fam[0] == "config" else \
-                (f" tol {tol:g} K" if tol is not None else f" Δt {dt:g} s")
+            if fam[0] == "config":
+                text, marker = f"{rs[0]['case'].config}, degree 1", "*"
+            else:
+                label, marker = FAMILIES[fam]
+                step = f"tol {tol:g} K" if tol is not None else f"Δt {dt:g} s"
+                text = f"{label} {step}, {mesh}, degree {deg}"
             rs = sorted(rs, key=lambda r: r["wall"])
             ax.loglog([r["wall"] for r in rs], [r["probe_max"] for r in rs], marker=marker,
                       ls="-", color=f"C{i % 10}", mfc="none" if deg == 2 else f"C{i % 10}",
-                      label=f"{label}{setting}, {mesh}, degree {deg}")
+                      label=text)
             for r in rs:
                 ax.annotate(f"L{r['case'].level}" if not r["case"].config else "",
                             (r["wall"], r["probe_max"]), fontsize=7)
