@@ -12,6 +12,10 @@
 # steps, 298 s on `mpirun -n 2` (idle cores).  That is 2-10x closer than the paper's
 # setting (1.4 / 6.3 / 2.4 / 0.5 K, 11 %), but not within the 0.1 K and 2 % targets,
 # which no setting measured here reaches in the coupled scene (see docs/accuracy.md).
+# mesh.degree: 2 was measured as an alternative (docs/performance.md, work precision): at
+# the same nodes it has 0.6-0.75x the probe error of degree 1 for 1.1-1.8x the time, and
+# it cannot lump the capacity; the lumped degree-1 setting here reaches the same dermis
+# error more cheaply.
 name: full_accurate
 layers:
   - {name: stratum_corneum, cells: 1}

@@ -14,6 +14,10 @@
 # Measured against the extrapolated reference: 0.02 / 0.14 / 0.22 / 0.03 K at the stratum
 # corneum / viable epidermis / dermis / fat probes (the reference's own error estimate
 # is 0.17 K in the dermis), 9,522 dofs.
+# mesh.degree: 2 was measured as an alternative (docs/performance.md, work precision): at
+# the same nodes it has 0.6-0.75x the probe error of degree 1 for 1.1-1.8x the time, and
+# it cannot lump the capacity; the lumped degree-1 setting here reaches the same dermis
+# error more cheaply.
 name: rigid_conductor_accurate
 layers:
   - {name: stratum_corneum, cells: 1}
