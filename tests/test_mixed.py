@@ -121,6 +121,7 @@ def test_volume_spread_sees_J_itself_in_the_standard_formulation():
         assert r["status"] == "converged" and len(r["rows"]) >= 2
         for row in r["rows"]:
             assert 0 < row["min_J"] <= row["max_J_cell"]
+            assert -1.0 < row["edge"] < 11.0  # a cell midpoint of the 12 mm block, hw 1 mm
             if vol == "standard":
                 assert row["seen_min"] == pytest.approx(row["min_J"], rel=1e-12)
             else:

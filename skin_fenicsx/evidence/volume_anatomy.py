@@ -63,6 +63,10 @@ class VolumeSpread(Observer):
         self.seen = fem.Expression(seen, pts)
         mid = mesh.geometry.x[compat.adjacency_array(mesh.geometry.dofmap)[:self.n]]
         self.depth = mid[:, :, 2].mean(axis=1) if self.n else np.zeros(0)
+        # in-plane distance of the cell midpoint outside the square patch (< 0 under it)
+        hw = problem.cfg.indenter.half_width
+        self.edge = np.abs(mid[:, :, :2].mean(axis=1)).max(axis=1) - hw if self.n \
+            else np.zeros(0)
         self.layer = np.zeros(self.n, dtype=np.int32)
         for i in range(1, len(problem.geometry.layer_names) + 1):
             cells = problem.geometry.cell_tags.find(i)
@@ -77,7 +81,8 @@ class VolumeSpread(Observer):
         cell = int(np.unravel_index(np.argmin(J), J.shape)[0]) if J.size else -1
         mine = float(J.min()) if J.size else math.inf
         info = [float(J[cell].max()), float(seen[cell].mean()), float(seen[cell].min()),
-                float(self.depth[cell]), int(self.layer[cell])] if J.size else [math.nan] * 5
+                float(self.depth[cell]), int(self.layer[cell]), float(self.edge[cell])] \
+            if J.size else [math.nan] * 6
         best = self.comm.allreduce((mine, self.comm.rank), op=MPI.MINLOC)
         info = self.comm.bcast(info, root=best[1])
         top = self.problem.cfg.thickness
@@ -85,7 +90,7 @@ class VolumeSpread(Observer):
                               converged=bool(result.converged),
                               newton=int(result.iterations), min_J=best[0],
                               max_J_cell=info[0], seen_mean=info[1], seen_min=info[2],
-                              depth=top - info[3], layer=info[4]))
+                              depth=top - info[3], layer=info[4], edge=info[5]))
 
 
 def run_anatomy(data: dict, comm=MPI.COMM_WORLD) -> dict:
@@ -121,11 +126,13 @@ def _row(r: dict, layers: list[str]) -> list[str]:
     name = layers[r["layer"] - 1] if 1 <= r["layer"] <= len(layers) else "?"
     return [f"{r['t']:.4g}", f"{r['dt']:.3g}", "yes" if r["converged"] else "no",
             str(r["newton"]), f"{r['min_J']:.3g}", f"{r['max_J_cell']:.3g}",
-            f"{r['seen_mean']:.4g}", name, f"{r['depth']:.3g}"]
+            f"{r['seen_mean']:.4g}", name, f"{r['depth']:.3g}",
+            f"{r['edge']:.3g}" if "edge" in r else "—"]
 
 
 _HEAD = ["t s", "Δt s", "converged", "Newton", "min J", "max J in that cell",
-         "cell average the energy sees", "layer", "depth mm"]
+         "cell average the energy sees", "layer", "depth mm",
+         "outside the patch edge mm (< 0: under it)"]
 
 
 def render(results: dict) -> str:
@@ -176,6 +183,11 @@ def _findings(cases: dict) -> list[str]:
         line = (f"- {r['title']}: smallest J {w['min_J']:.3g} at t = {w['t']:.4g} s, in a "
                 f"cell whose average seen by the volumetric energy is {w['seen_mean']:.4g} "
                 f"and whose largest J is {w['max_J_cell']:.3g}")
+        if "edge" in w:
+            names = r["layers"]
+            where = names[w["layer"] - 1] if 1 <= w["layer"] <= len(names) else "?"
+            line += (f" ({where}, {w['depth']:.3g} mm deep, {abs(w['edge']):.3g} mm "
+                     f"{'outside' if w['edge'] >= 0 else 'inside'} the patch edge)")
         if w["min_J"] > 0 and w["seen_mean"] / w["min_J"] > COLLAPSE:
             line += (f": J at a quadrature point is {w['seen_mean'] / w['min_J']:.3g} times "
                      "smaller than the volume the energy sees, which stays near that of the "
