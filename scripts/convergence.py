@@ -16,43 +16,28 @@ Usage:
 
 from __future__ import annotations
 
-import argparse
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from skin_fenicsx.evidence import accuracy_report, bench, convergence  # noqa: E402
+from skin_fenicsx.evidence import accuracy_report, convergence  # noqa: E402
+from skin_fenicsx.evidence.study_cli import study_main  # noqa: E402
+
+
+def _run(scene, out, ranks, force):
+    convergence.run_study(convergence.STUDIES[scene], out, ranks, force)
+
+
+def _report(scenes, out, doc, command, ranks):
+    analyses = [accuracy_report.analyse(convergence.STUDIES[n], out) for n in scenes]
+    accuracy_report.write_report(analyses, doc, command, ranks)
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--quick", action="store_true", help="2-second smoke study (temp dir)")
-    ap.add_argument("--scene", nargs="+", default=["full", "rigid_conductor"],
-                    choices=["full", "rigid_conductor"])
-    ap.add_argument("--out", type=Path, help="stored runs (default conv_out/)")
-    ap.add_argument("--ranks", type=int, default=2)
-    ap.add_argument("--report-only", action="store_true", help="no runs, report the stored ones")
-    ap.add_argument("--force", action="store_true", help="rerun cases already stored")
-    ap.add_argument("--doc", type=Path, help="report (default docs/accuracy.md; with --quick "
-                    "OUT/accuracy.md)")
-    a = ap.parse_args(argv)
-    names = ["smoke"] if a.quick else a.scene
-    out = a.out or (Path(tempfile.mkdtemp(prefix="convergence-quick-")) if a.quick
-                    else ROOT / "conv_out")
-    doc = a.doc or (out / "accuracy.md" if a.quick else ROOT / "docs" / "accuracy.md")
-    bench.log_to_stdout()
-    studies = [convergence.STUDIES[n] for n in names]
-    if not a.report_only:
-        for st in studies:
-            convergence.run_study(st, out, a.ranks, a.force)
-    analyses = [accuracy_report.analyse(st, out) for st in studies]
-    command = "scripts/convergence.py" + (" --quick" if a.quick else "")
-    accuracy_report.write_report(analyses, doc, command, a.ranks)
-    print(f"report: {doc}")
-    return 0
+    return study_main(argv, __doc__.split("\n")[0], "scripts/convergence.py",
+                      ["full", "rigid_conductor"], "conv_out", "accuracy.md", _run, _report)
 
 
 if __name__ == "__main__":

@@ -97,12 +97,18 @@ def test_adaptive_curves_are_interpolated_within_each_load_stage():
     assert np.allclose(got[:, 0], [0.5, 24.5, 25.0, 24.5, 10.0])
 
 
-@pytest.mark.serial  # the script starts mpirun itself
-def test_convergence_quick_runs(tmp_path):
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "convergence.py"), "--quick",
-                        "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
+def _quick(script: str, out) -> str:
+    """Run ``scripts/<script> --quick --out out``; its report's text."""
+    r = subprocess.run([sys.executable, str(ROOT / "scripts" / script), "--quick",
+                        "--out", str(out)], cwd=ROOT, capture_output=True, text=True,
                        timeout=900)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
+    return r.stdout.strip().splitlines()[-1]
+
+
+@pytest.mark.serial  # the script starts mpirun itself
+def test_convergence_quick_runs(tmp_path):
+    assert _quick("convergence.py", tmp_path) == f"report: {tmp_path / 'accuracy.md'}"
     text = (tmp_path / "accuracy.md").read_text()
     assert "### Error of each configuration" in text and "tol_T 0.3 K" in text
     assert "### Do the space and time errors add?" in text
@@ -125,11 +131,8 @@ def test_stored_reference_loads_back(synthetic, tmp_path):
 
 @pytest.mark.serial  # the script starts mpirun itself
 def test_work_precision_quick_runs(tmp_path):
-    r = subprocess.run([sys.executable, str(ROOT / "scripts" / "work_precision.py"), "--quick",
-                        "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True,
-                       timeout=900)
-    assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
-    text = (tmp_path / "work_precision.md").read_text()
+    assert _quick("work_precision.py", tmp_path) == f"report: {tmp_path / 'performance.md'}"
+    text = (tmp_path / "performance.md").read_text()
     assert "### Scene `smoke`" in text and "degree 2" in text
     rows = [line for line in text.splitlines() if line.startswith("| T level 0")]
     assert len(rows) == 3 and all(" – | – |" not in row for row in rows)
