@@ -1,7 +1,9 @@
 #!/usr/bin/env python3
-"""Volume change inside the cells at ν = 0.4999: F-bar, standard and mixed formulations.
+"""Volume change inside the cells: F-bar, standard and mixed formulations at ν = 0.4999,
+and the mixed formulation at 5 mm indentation.
 
-Runs the cases of ``skin_fenicsx/evidence/volume_anatomy.py`` and writes
+Runs the cases of ``skin_fenicsx/evidence/volume_anatomy.py`` (or those of ``--cases``,
+which replace their earlier results in the .json; the other cases are kept) and writes
 docs/volume_anatomy.md (and its .json).
 
     .venv/bin/python scripts/volume_anatomy.py            # about 15 min on 1 core
@@ -39,14 +41,15 @@ def main(argv=None) -> int:
     data = doc.with_suffix(".json")
     if args.report_only:
         results = json.loads(data.read_text())
-    else:
-        results = {}
+    else:  # the cases run now replace their earlier results; the others are kept
+        results = json.loads(data.read_text()) if data.is_file() and not args.quick else {}
+        command = " ".join(["scripts/volume_anatomy.py", *(argv or sys.argv[1:])])
         for key in [k for k in args.cases.split(",") if k]:
             scene = S.case_scene(key, coarse=args.quick, time_scale=0.1 if args.quick else 1.0)
             results[key] = V.run_anatomy(scene, comm)
-            results[key]["title"] = next(c.title for c in S.CASES if c.key == key)
-        results["_meta"] = dict(command=" ".join(["scripts/volume_anatomy.py", *(argv or
-                                                  sys.argv[1:])]), ranks=comm.size)
+            results[key].update(title=next(c.title for c in S.CASES if c.key == key),
+                                command=command, ranks=comm.size)
+        results["_meta"] = dict(command=command, ranks=comm.size)
     if comm.rank == 0:
         data.write_text(json.dumps(results, indent=1) + "\n")
         doc.write_text(V.render(results))

@@ -1112,7 +1112,9 @@ def known_risks(cfg: Config) -> list[str]:
     if pressed and p.volumetric == "mixed" and cfg.indenter.depth >= 5.0:
         out.append(f"physics.volumetric = mixed with indenter.depth = {cfg.indenter.depth:g} "
                    "mm: the 5 mm indentation stopped at t = 23.9 s (min J 0.009) in "
-                   "docs/stability.md; the standard formulation runs it, but locks")
+                   "docs/stability.md, with a fat cell under the patch compressed to a third "
+                   "of its volume (docs/volume_anatomy.md); the standard formulation runs "
+                   "it, but locks")
     if pressed and p.volumetric == "standard" and nu_max >= 0.49:
         out.append(f"ν up to {nu_max:g} with physics.volumetric = standard: P1/Q1 lock "
                    "(punch force +82 % on hexahedra at ν = 0.49, level k = 2, "

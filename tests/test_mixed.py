@@ -129,6 +129,24 @@ def test_volume_spread_sees_J_itself_in_the_standard_formulation():
         assert "## Findings" in V.render({"x": dict(r, title=vol)})
 
 
+def test_volume_findings_tell_a_hidden_mode_from_a_compressed_cell():
+    """The findings call a collapse at a held cell average a mode the energy does not see,
+    and one inside a cell compressed as a whole a distortion beyond its mean compression."""
+    from skin_fenicsx.evidence import volume_anatomy as V
+
+    def result(seen):
+        row = dict(t=1.0, dt=0.1, converged=True, newton=3, min_J=0.01, max_J_cell=1.2,
+                   seen_mean=seen, seen_min=seen, depth=2.7, layer=4, edge=-0.75)
+        return dict(title=f"seen {seen}", status="failed", message="m", t_final=1.0, wall=1.0,
+                    layers=["a", "b", "c", "d"], rows=[row])
+
+    text = V.render({"held": result(1.01), "squeezed": result(0.36)})
+    held, squeezed = [line for line in text.splitlines() if line.startswith("- seen")]
+    assert "a mode the volumetric energy does not see" in held and "compressed" not in held
+    assert "compressed to 0.36 of its volume" in squeezed and "does not see" not in squeezed
+    assert "(d, 2.7 mm deep, 0.75 mm inside the patch edge)" in squeezed
+
+
 def test_mixed_runs_the_nearly_incompressible_scene_through():
     """The paper's scene at ν = 0.4999 on the coarse demo mesh with stages of 2.5 s (ten
     times faster loading than the paper's): the mixed run reaches t_end and keeps ϑ
