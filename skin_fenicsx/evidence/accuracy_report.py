@@ -14,7 +14,7 @@ from . import convergence as cv
 from .report import ROOT, fmt, revision, splice, stack_line, table
 
 __all__ = ["Analysis", "analyse", "write_reference", "render", "plot", "write_report",
-           "TARGET_K", "TARGET_REL"]
+           "TARGET_K", "TARGET_REL", "meets_targets"]
 
 #: The accuracy targets of an accurate config: probe curves within 0.1 K of the
 #: reference, stress measures within 2 %.
@@ -153,11 +153,17 @@ def _mesh_lines(analyses) -> list[str]:
     return out + [""]
 
 
+def meets_targets(r: dict) -> bool:
+    """Whether a case's errors (:func:`~skin_fenicsx.evidence.convergence.case_error`) are
+    within :data:`TARGET_K` at every probe and :data:`TARGET_REL` in the stress measures."""
+    return (r["probe_max"] is not None and r["probe_max"] <= TARGET_K
+            and (r["stress_max"] is None or r["stress_max"] <= TARGET_REL))
+
+
 def _case_rows(a: Analysis) -> list:
     rows = []
     for r in a.rows:
-        ok = (r["probe_max"] is not None and r["probe_max"] <= TARGET_K
-              and (r["stress_max"] is None or r["stress_max"] <= TARGET_REL))
+        ok = meets_targets(r)
         per = r["probe"] if r["probe"] is not None else [None] * len(a.ref.labels)
         rows.append([_case_label(r["case"]), r.get("rev"), r.get("ranks"), r.get("dofs"),
                      r.get("steps"), r.get("wall"), r.get("rss"), *per,

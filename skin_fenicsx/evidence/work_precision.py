@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from . import convergence as cv
-from .accuracy_report import TARGET_K, TARGET_REL, _case_label, _info
+from .accuracy_report import TARGET_K, TARGET_REL, _case_label, _info, meets_targets
 from .report import fmt, revision, splice, stack_line, table
 
 __all__ = ["FAMILIES", "STUDIES", "run", "analyse", "render", "plot", "write_report"]
@@ -102,8 +102,7 @@ def analyse(scene: str, base: Path, reference: cv.Reference | None = None) -> An
 
 
 def _row(r: dict, labels) -> list:
-    ok = (r["probe_max"] is not None and r["probe_max"] <= TARGET_K
-          and (r["stress_max"] is None or r["stress_max"] <= TARGET_REL))
+    ok = meets_targets(r)
     per = r["probe"] if r["probe"] is not None else [None] * len(labels)
     return [_case_label(r["case"]), r["case"].degree, r.get("dofs"), r.get("steps"),
             r.get("wall"), r.get("rss"), *per,
