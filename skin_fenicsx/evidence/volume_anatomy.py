@@ -65,11 +65,11 @@ class VolumeSpread(Observer):
         self.J = fem.Expression(J, pts)
         self.seen = fem.Expression(seen, pts)
         mid = mesh.geometry.x[compat.adjacency_array(mesh.geometry.dofmap)[:self.n]]
-        self.depth = mid[:, :, 2].mean(axis=1) if self.n else np.zeros(0)
+        centre = mid.mean(axis=1) if self.n else np.zeros((0, 3))
+        self.depth = centre[:, 2]
         # in-plane distance of the cell midpoint outside the square patch (< 0 under it)
-        hw = problem.cfg.indenter.half_width
-        self.edge = np.abs(mid[:, :, :2].mean(axis=1)).max(axis=1) - hw if self.n \
-            else np.zeros(0)
+        self.edge = np.abs(centre[:, :2]).max(axis=1, initial=-np.inf) - \
+            problem.cfg.indenter.half_width
         self.layer = np.zeros(self.n, dtype=np.int32)
         for i in range(1, len(problem.geometry.layer_names) + 1):
             cells = problem.geometry.cell_tags.find(i)
@@ -125,8 +125,13 @@ def _accepted(rows: list[dict]) -> list[dict]:
     return [r for r in rows if r["converged"]]
 
 
+def _layer_name(layers: list[str], index: int) -> str:
+    """The name of layer ``index`` (1-based; '?' where no cell was found)."""
+    return layers[index - 1] if 1 <= index <= len(layers) else "?"
+
+
 def _row(r: dict, layers: list[str]) -> list[str]:
-    name = layers[r["layer"] - 1] if 1 <= r["layer"] <= len(layers) else "?"
+    name = _layer_name(layers, r["layer"])
     return [f"{r['t']:.4g}", f"{r['dt']:.3g}", "yes" if r["converged"] else "no",
             str(r["newton"]), f"{r['min_J']:.3g}", f"{r['max_J_cell']:.3g}",
             f"{r['seen_mean']:.4g}", name, f"{r['depth']:.3g}",
@@ -189,8 +194,7 @@ def _findings(cases: dict) -> list[str]:
                 f"cell whose average seen by the volumetric energy is {w['seen_mean']:.4g} "
                 f"and whose largest J is {w['max_J_cell']:.3g}")
         if "edge" in w:
-            names = r["layers"]
-            where = names[w["layer"] - 1] if 1 <= w["layer"] <= len(names) else "?"
+            where = _layer_name(r["layers"], w["layer"])
             line += (f" ({where}, {w['depth']:.3g} mm deep, {abs(w['edge']):.3g} mm "
                      f"{'outside' if w['edge'] >= 0 else 'inside'} the patch edge)")
         if w["min_J"] > 0 and w["seen_mean"] / w["min_J"] > COLLAPSE:
