@@ -255,10 +255,9 @@ class SensitivityOutput(Observer):
         self._J.zeroEntries()
         fem_petsc.assemble_matrix(self._J, self._f_J, bcs=p.bcs)
         self._J.assemble()
-        # The factors live for this step's solves only.  With a second MUMPS instance kept
-        # alive beside the Newton solver's, the primary solution on 2 ranks differed from
-        # a run without sensitivities in the last digit in 1 of 3 runs (the bitwise test
-        # of tests/test_sensitivity.py); made and destroyed per step, in none of 10.
+        # The factors live for this step's solves only, so that between steps the memory
+        # of a second factorisation of the whole Jacobian is not held beside the Newton
+        # solver's.
         self._ksp = self._lu()
         self._ksp.setOperators(self._J)
         self._ksp.setUp()

@@ -113,7 +113,14 @@ def test_mechanical_parameters_do_not_act_on_a_rigid_conductor(shared_tmp):
                                     dict(linear="mumps", reuse=False),
                                     dict(linear="fieldsplit", refresh="its")])
 def test_the_primary_solution_is_bitwise_unchanged(shared_tmp, solver):
-    """With the solver's choices independent of wall time (not ``refresh: cost``)."""
+    """With the solver's choices independent of wall time (not ``refresh: cost``).
+
+    One exception to "bitwise": the fieldsplit stack on more than one rank with MUMPS 5.7
+    (Debian 13). Its two block factorisations are not reproducible run to run there even
+    without sensitivities: 8 repeated runs of this scene in one process on 2 ranks gave
+    probes that differ in the 12th digit in 1 to 5 of them, while SuperLU_dist on both
+    blocks, the coupled MUMPS stack and MUMPS 5.6 (Debian 12) gave 8 identical runs. There
+    the two runs must agree to round-off instead."""
     data = _scene()
     data["solver"] = solver
     run_scene(config_from_dict(data), shared_tmp / "with", comm=COMM, quiet=True)
@@ -123,7 +130,13 @@ def test_the_primary_solution_is_bitwise_unchanged(shared_tmp, solver):
     if COMM.rank == 0:
         a = (shared_tmp / "with" / "probes.csv").read_text()
         b = (shared_tmp / "without" / "probes.csv").read_text()
-        assert a == b
+        if solver["linear"] == "fieldsplit" and COMM.size > 1:
+            (ha, ra), (hb, rb) = _read(shared_tmp / "with" / "probes.csv"), \
+                _read(shared_tmp / "without" / "probes.csv")
+            assert ha == hb and ra.shape == rb.shape
+            np.testing.assert_allclose(ra, rb, rtol=1e-10, atol=1e-13)
+        else:
+            assert a == b
 
 
 def test_adaptive_bdf2_sensitivities_match_differences(shared_tmp):
