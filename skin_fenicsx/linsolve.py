@@ -163,13 +163,17 @@ def _fieldsplit(snes, opts, p, spec, space, blocks, A):
         (name,) = sets
         if spec.blocks == "direct":
             _direct_block(opts, p, "lu")
-        elif name == "u" and spec.blocks == "mg":
+            return keep
+        if name == "u" and spec.blocks == "mg":
             keep += [k for k in (_lattice_mg(opts, p, space, blocks, None),) if k]
         elif name == "u":
             _gamg(opts, p)
             A.setNearNullSpace(ns)
         else:
             _hypre(opts, p)
+        # the block helpers make a block's KSP a single application of its
+        # preconditioner; here that KSP is the outer one, whose Krylov method stays
+        opts[p + "ksp_type"] = "gmres"
         return keep
     opts[p + "pc_type"] = "fieldsplit"
     opts[p + "pc_fieldsplit_type"] = "multiplicative"

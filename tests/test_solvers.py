@@ -60,6 +60,9 @@ def _solve(cfg):
     stepper.run(0.0, cfg.time.dt_initial)
     out = []
     for f in (problem.displacement(), problem.temperature()):
+        if f is None:  # a scene without this field
+            out.append(None)
+            continue
         n = f.function_space.dofmap.index_map.size_local * f.function_space.dofmap.index_map_bs
         x = f.function_space.tabulate_dof_coordinates()
         bs = f.function_space.dofmap.index_map_bs
@@ -115,6 +118,26 @@ def test_fieldsplit_matches_mumps_where_amg_converges(coarse):
     assert totals["linear"] > totals["newton"]  # a Krylov method really ran
     assert np.max(np.abs(u - u_ref)) <= REL_U * np.max(np.abs(u_ref))
     assert np.max(np.abs(T - T_ref)) <= ABS_T
+
+
+@pytest.mark.parametrize("field", ["T", "u"])
+def test_one_field_scenes_keep_the_krylov_method_around_amg(coarse, field):
+    """A scene with one field puts its AMG on the whole matrix: the outer Krylov method
+    must keep running around it (one V-cycle per Newton step instead would need many
+    more Newton iterations than the exact solve, or not reach the tolerance)."""
+    cfg, _ = coarse
+    physics = dict(mechanics=False) if field == "T" else dict(temperature=False)
+    cfg = replace(cfg, physics=replace(cfg.physics, **physics),
+                  layers=tuple(replace(layer, E=10.2) for layer in cfg.layers))
+    u_ref, T_ref, ref = _solve(cfg)
+    u, T, totals = _solve(_with_solver(cfg, linear="fieldsplit", blocks="amg", reuse=False,
+                                       ksp_rtol=1e-6))
+    assert totals["linear"] > totals["newton"]  # a Krylov method really ran
+    assert totals["newton"] <= ref["newton"] + 2, (totals, ref)
+    if field == "T":
+        assert np.max(np.abs(T - T_ref)) <= ABS_T
+    else:
+        assert np.max(np.abs(u - u_ref)) <= REL_U * np.max(np.abs(u_ref))
 
 
 def _block_factors(newton):
