@@ -89,6 +89,7 @@ class Case:
     heat: str = "gauss"  # physics.heat_quadrature
     kuhn: bool = False  # Kuhn tetrahedra of the same box grid instead of its hexahedra
     degree: int = 1  # mesh.degree: P1/Q1 or P2/Q2 u and ϑ
+    amg: bool = False  # one-field scenes: GMRES on hypre AMG instead of the direct solver
 
     @property
     def name(self) -> str:
@@ -99,7 +100,8 @@ class Case:
         end = "" if self.t_end == 50.0 else f"_to{self.t_end:g}"
         return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}" + \
             ("_lumped" if self.lumped else "") + ("_vertex" if self.heat == "vertex" else "") + \
-            ("_kuhn" if self.kuhn else "") + ("_deg2" if self.degree == 2 else "")
+            ("_kuhn" if self.kuhn else "") + ("_deg2" if self.degree == 2 else "") + \
+            ("_amg" if self.amg else "")
 
     def overrides(self, stress_times) -> list[str]:
         """The ``--set`` arguments of the case."""
@@ -123,6 +125,7 @@ class Case:
         out += [f"physics.heat_quadrature={self.heat}"] if self.heat != "gauss" else []
         out += ["mesh.cell_type=tetrahedron", "mesh.tetrahedra=kuhn"] if self.kuhn else []
         out += [f"mesh.degree={self.degree}"] if self.degree != 1 else []
+        out += ["solver.linear=fieldsplit", "solver.blocks=amg"] if self.amg else []
         return out + ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
 
 
@@ -202,8 +205,10 @@ STUDIES = {
                   _configs("full", search=False) + _vertex_cases((0,), (0, 1)),
                   alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,))),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
+    # (levels 2 and 3 with GMRES on AMG: MUMPS took 2710 s for level 2 on one rank)
     "rigid_conductor": Study("rigid_conductor",
-                             tuple(Case("G1", k, "bdf2", tol_T=0.01) for k in (0, 1, 2)),
+                             tuple(Case("G1", k, "bdf2", tol_T=0.01, amg=k >= 2)
+                                   for k in (0, 1, 2, 3)),
                              _tols(0, (0.1, 0.01, 0.001)),
                              _configs("rigid_conductor") + _vertex_cases((0, 1), (0, 1, 2)),
                              alt_space=tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2))),
