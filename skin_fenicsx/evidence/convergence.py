@@ -210,10 +210,10 @@ STUDIES = {
                   _configs("full", search=False) + _vertex_cases((0,), (0, 1)),
                   alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,))),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
-    # (levels 2 and 3 with GMRES on AMG: MUMPS took 2710 s for level 2 on one rank)
+    # (level 2 with GMRES on AMG: MUMPS took 2710 s for it on one rank)
     "rigid_conductor": Study("rigid_conductor",
-                             tuple(Case("G1", k, "bdf2", tol_T=0.01, amg=k >= 2)
-                                   for k in (0, 1, 2, 3)),
+                             tuple(Case("G1", k, "bdf2", tol_T=0.01, amg=k == 2)
+                                   for k in (0, 1, 2)),
                              _tols(0, (0.1, 0.01, 0.001)),
                              _configs("rigid_conductor") + _vertex_cases((0, 1), (0, 1, 2)),
                              alt_space=tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2))),
