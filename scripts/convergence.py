@@ -1,6 +1,6 @@
 #!/usr/bin/env python
 """Convergence in space and time, the extrapolated reference and the error of every
-configuration, for the scenes ``full`` and ``rigid_conductor``: docs/accuracy.md, its PNG
+configuration, for the scenes ``full`` and ``rigid_conductor``: docs/accuracy.md, a PNG per scene
 and the reference curves under docs/reference/.
 
 Runs every case not stored under OUT/<scene>/ (each its own ``mpirun -n RANKS
