@@ -67,9 +67,11 @@ BASES = {**MESHES, "T": dict(patch_cells=1, outer_cells=2, outer_progression=1.0
                     layers=(2, 4, 8, 10)),
          "A4": dict(patch_cells=8, outer_cells=14, outer_progression=1.25, layers=(1, 2, 6, 8)),
          "A5": dict(patch_cells=6, outer_cells=12, outer_progression=1.25, layers=(1, 2, 5, 6)),
-         # A4 with its in-plane cells doubled (the direction that carries the error)
+         # A4 with its in-plane cells doubled, and with its cells through the layers doubled
          "A6": dict(patch_cells=16, outer_cells=28, outer_progression=1.25 ** 0.5,
-                    layers=(1, 2, 6, 8))}
+                    layers=(1, 2, 6, 8)),
+         "A7": dict(patch_cells=8, outer_cells=14, outer_progression=1.25,
+                    layers=(2, 4, 12, 16))}
 
 #: The stress measures: snapshot key -> short name.
 STRESS_KEYS = {"punch_force_N": "punch force",
@@ -178,7 +180,7 @@ def _configs(scene: str, search: bool = True) -> tuple:
              *(Case(m, 0, "bdf2", tol_T=0.02) for m in ("A1", "A2", "A3")),
              Case("G1", 0, "bdf2", tol_T=0.01, lumped=True),
              *(Case(m, 0, "bdf2", tol_T=0.02, lumped=True) for m in ("A2", "A3", "A4", "A5")),
-             Case("A6", 0, "bdf2", tol_T=0.02, lumped=True),
+             *(Case(m, 0, "bdf2", tol_T=0.02, lumped=True) for m in ("A6", "A7")),
              Case("A4", 1, "bdf2", tol_T=0.02, lumped=True))
     return (Case("P", 0, "be", 0.5),  # the paper's setting
             # and with the maximum-principle options (docs/stability.md): what they cost
