@@ -173,7 +173,7 @@ def _fieldsplit(snes, opts, p, spec, space, blocks, A):
             _hypre(opts, p)
         # the block helpers make a block's KSP a single application of its
         # preconditioner; here that KSP is the outer one, whose Krylov method stays
-        opts[p + "ksp_type"] = "gmres"
+        _krylov(opts, p, spec)
         return keep
     opts[p + "pc_type"] = "fieldsplit"
     opts[p + "pc_fieldsplit_type"] = "multiplicative"

@@ -128,15 +128,13 @@ def test_the_primary_solution_is_bitwise_unchanged(shared_tmp, solver):
     plain.pop("sensitivity")
     run_scene(config_from_dict(plain), shared_tmp / "without", comm=COMM, quiet=True)
     if COMM.rank == 0:
-        a = (shared_tmp / "with" / "probes.csv").read_text()
-        b = (shared_tmp / "without" / "probes.csv").read_text()
+        a, b = (shared_tmp / "with" / "probes.csv"), (shared_tmp / "without" / "probes.csv")
         if solver["linear"] == "fieldsplit" and COMM.size > 1:
-            (ha, ra), (hb, rb) = _read(shared_tmp / "with" / "probes.csv"), \
-                _read(shared_tmp / "without" / "probes.csv")
+            (ha, ra), (hb, rb) = _read(a), _read(b)
             assert ha == hb and ra.shape == rb.shape
             np.testing.assert_allclose(ra, rb, rtol=1e-10, atol=1e-13)
         else:
-            assert a == b
+            assert a.read_text() == b.read_text()
 
 
 def test_adaptive_bdf2_sensitivities_match_differences(shared_tmp):

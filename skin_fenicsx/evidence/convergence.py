@@ -67,7 +67,7 @@ BASES = {**MESHES, "T": dict(patch_cells=1, outer_cells=2, outer_progression=1.0
                     layers=(2, 4, 8, 10)),
          "A4": dict(patch_cells=8, outer_cells=14, outer_progression=1.25, layers=(1, 2, 6, 8)),
          "A5": dict(patch_cells=6, outer_cells=12, outer_progression=1.25, layers=(1, 2, 5, 6)),
-         # A4 with its in-plane cells doubled, and with its cells through the layers doubled
+         # A4 with its in-plane cells doubled (A6), with its cells through the layers doubled (A7)
          "A6": dict(patch_cells=16, outer_cells=28, outer_progression=1.25 ** 0.5,
                     layers=(1, 2, 6, 8)),
          "A7": dict(patch_cells=8, outer_cells=14, outer_progression=1.25,
