@@ -285,6 +285,8 @@ class Plan:
     #: shock study: constant time steps (s) and the end time (s)
     shock_dt: tuple[float, ...] = SHOCK_DT
     shock_t_end: float = 5.0
+    #: shock study: the meshes of other configs (keys of SHOCK_CONFIG_MESHES), heat only
+    shock_config_meshes: tuple[str, ...] = ()
 
     def scene(self, key: str) -> dict:
         """The scene dict of the hard case ``key`` under this plan.
@@ -303,7 +305,7 @@ class Plan:
 
 
 #: the report's plan
-FULL = Plan()
+FULL = Plan(shock_config_meshes=("hexahedron, accurate rigid-conductor mesh",))
 #: the plumbing check of ``--quick`` (well under a minute): coarse mesh, stages of
 #: 2.5 s, one fast case, locking levels 1-2 (hexahedra) and 1 (tetrahedra) against
 #: level 2, the shock in one step of Δt = 2.5 s
@@ -839,6 +841,10 @@ def run_locking(plan: Plan = FULL, on_run=None) -> dict:
 SHOCK_MESHES = {"hexahedron": {"cell_type": "hexahedron"},
                 "tetrahedron": {"cell_type": "tetrahedron", "tetrahedra": "extruded"},
                 "Kuhn tetrahedron": {"cell_type": "tetrahedron", "tetrahedra": "kuhn"}}
+#: A mesh of its own config instead of the demo block's (its mesh section and the cells
+#: of its layers; heat only, on GMRES/AMG): label -> config file.
+SHOCK_CONFIG_MESHES = {"hexahedron, accurate rigid-conductor mesh":
+                       ROOT / "configs" / "accurate" / "rigid_conductor.yaml"}
 #: The discretisations of the heat equation's volume terms: label -> ``physics`` keys.
 SHOCK_SCHEMES = {"consistent": {},
                  "lumped": {"lumped_capacity": True},
@@ -875,11 +881,20 @@ def shock_scene(scheme: str, dt: float, cell: str = "hexahedron", coarse: bool =
     dict
         The config dict.
     """
-    return with_sections(base_scene(coarse), indenter={"depth": 0.0}, surface={"T_ext": 37.0},
+    data = with_sections(base_scene(coarse), indenter={"depth": 0.0}, surface={"T_ext": 37.0},
                          physics={**SHOCK_SCHEMES[scheme], "mechanics": mechanics},
-                         mesh=dict(SHOCK_MESHES[cell]),
                          time={"t_end": t_end, "dt_max": dt, "dt_initial": dt, "growth": 1.0},
                          output={"fields_at": [t_end]})
+    if cell in SHOCK_CONFIG_MESHES:
+        own = yaml.safe_load(SHOCK_CONFIG_MESHES[cell].read_text())
+        cells = {layer["name"]: layer["cells"] for layer in own["layers"]}
+        for layer in data["layers"]:
+            layer["cells"] = cells[layer["name"]]
+        data["mesh"] = dict(own["mesh"])
+        data["solver"] = {"linear": "fieldsplit", "blocks": "amg"}
+    else:
+        data["mesh"].update(SHOCK_MESHES[cell])
+    return data
 
 
 def mmatrix_check(data: dict, comm=MPI.COMM_WORLD) -> dict:
@@ -949,10 +964,11 @@ def run_shock(plan: Plan = FULL, on_run=None) -> dict:
         :func:`run_case`), ``t_end`` and ``mmatrix`` (cell, scheme and
         :func:`mmatrix_check`), over :data:`SHOCK_MESHES` and :data:`SHOCK_SCHEMES`.
     """
-    cells, t_end = tuple(SHOCK_MESHES), plan.shock_t_end
+    demo, t_end = tuple(SHOCK_MESHES), plan.shock_t_end
+    cells = demo + plan.shock_config_meshes
     runs = [(cell, dt, scheme, False) for cell in cells for dt in plan.shock_dt
             for scheme in SHOCK_SCHEMES]
-    runs += [(cell, 0.5, scheme, True) for cell in cells for scheme in ("consistent", "vertex")]
+    runs += [(cell, 0.5, scheme, True) for cell in demo for scheme in ("consistent", "vertex")]
     rows = []
     for cell, dt, scheme, mech in runs:
         r = run_case(shock_scene(scheme, dt, cell, plan.coarse, t_end, mech))
