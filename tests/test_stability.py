@@ -560,6 +560,22 @@ def test_vertex_heat_terms_keep_the_maximum_principle_of_the_shock(cell, dt):
         assert cons["violation_cold_K"] > 0.1, cons
 
 
+def test_the_accurate_rigid_conductor_mesh_keeps_the_shock_within_a_tenth_of_a_kelvin():
+    """The mesh of configs/accurate/rigid_conductor.yaml (A4 level 1, 0.01 mm × 0.0625 mm
+    stratum corneum cells) with its lumped capacity: the 90 °C shock at Δt = 0.05 s stays
+    within 0.1 K of 37 °C, where the consistent capacity on the same mesh undershoots by
+    more (the coldest node is at the first step)."""
+    cell = "hexahedron, accurate rigid-conductor mesh"
+    own = yaml.safe_load(ST.SHOCK_CONFIG_MESHES[cell].read_text())
+    cfg = config_from_dict(ST.shock_scene("lumped", 0.05, cell, t_end=0.1))
+    assert cfg.mesh.refine == own["mesh"]["refine"] and not cfg.physics.mechanics
+    assert [la.cells for la in cfg.layers] == [la["cells"] for la in own["layers"]]
+    lump = ST.run_case(ST.shock_scene("lumped", 0.05, cell, t_end=0.1), COMM)
+    assert lump["status"] == "converged" and lump["violation_cold_K"] < 0.1, lump
+    cons = ST.run_case(ST.shock_scene("consistent", 0.05, cell, t_end=0.1), COMM)
+    assert cons["violation_cold_K"] > 0.1, cons
+
+
 @pytest.mark.parametrize("cell", ["hexahedron", "Kuhn tetrahedron"])
 def test_vertex_heat_terms_give_an_m_matrix(cell):
     """The heat-only Newton matrix (capacity, conduction, perfusion, cooling) has no
