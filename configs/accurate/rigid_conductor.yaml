@@ -7,8 +7,8 @@
 #   the patch temperature at 25 s);
 # * with the consistent capacity matrix a jump of the patch temperature moves every free
 #   node next to the patch at once, by an amount that grows with the cell size; the
-#   lumped (vertex-rule) capacity has no such jump (on mesh A4 it cuts the dermis error
-#   from 0.79 to 0.21 K);
+#   lumped (vertex-rule) capacity has no such jump (on mesh A2 it cuts the dermis error
+#   from 0.79 to 0.26 K);
 # * on A4 (8 cells across the patch, 14 outside growing by 1.25, 1/2/6/8 through the
 #   layers) the dermis error is carried by the in-plane cells and the viable-epidermis
 #   error (largest 1 s after the shock) by the cells through the layers: doubling only
