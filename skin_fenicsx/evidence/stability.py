@@ -962,7 +962,8 @@ def run_shock(plan: Plan = FULL, on_run=None) -> dict:
     dict
         ``rows`` (cell, dt, scheme, mechanics and the temperature entries of
         :func:`run_case`), ``t_end`` and ``mmatrix`` (cell, scheme and
-        :func:`mmatrix_check`), over :data:`SHOCK_MESHES` and :data:`SHOCK_SCHEMES`.
+        :func:`mmatrix_check`), over :data:`SHOCK_MESHES` and the plan's
+        :attr:`Plan.shock_config_meshes` (heat only) and :data:`SHOCK_SCHEMES`.
     """
     demo, t_end = tuple(SHOCK_MESHES), plan.shock_t_end
     cells = demo + plan.shock_config_meshes
