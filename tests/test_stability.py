@@ -567,10 +567,11 @@ def test_the_accurate_rigid_conductor_mesh_keeps_the_shock_within_a_tenth_of_a_k
     more (the coldest node is at the first step)."""
     cell = "hexahedron, accurate rigid-conductor mesh"
     own = yaml.safe_load(ST.SHOCK_CONFIG_MESHES[cell].read_text())
-    cfg = config_from_dict(ST.shock_scene("lumped", 0.05, cell, t_end=0.1))
+    data = ST.shock_scene("lumped", 0.05, cell, t_end=0.1)
+    cfg = config_from_dict(data)
     assert cfg.mesh.refine == own["mesh"]["refine"] and not cfg.physics.mechanics
     assert [la.cells for la in cfg.layers] == [la["cells"] for la in own["layers"]]
-    lump = ST.run_case(ST.shock_scene("lumped", 0.05, cell, t_end=0.1), COMM)
+    lump = ST.run_case(data, COMM)
     assert lump["status"] == "converged" and lump["violation_cold_K"] < 0.1, lump
     cons = ST.run_case(ST.shock_scene("consistent", 0.05, cell, t_end=0.1), COMM)
     assert cons["violation_cold_K"] > 0.1, cons
