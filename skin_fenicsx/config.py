@@ -281,6 +281,12 @@ class Physics:
                                       "which gives an "
                                       "M-matrix (discrete maximum principle) on box-shaped "
                                       "hexahedra and orthoscheme tetrahedra")
+    vertex_layers: tuple[str, ...] = param(
+        (), help="layers whose heat-equation volume terms (capacity, conduction, perfusion, "
+                 "metabolic heat) take the vertex rule while the others keep Gauss "
+                 "quadrature (with `physics.heat_quadrature: gauss`); Newton cooling takes "
+                 "it where the top layer is named.  The flat top layers are where Gauss "
+                 "quadrature breaks the maximum principle (docs/stability.md)")
     damage_perfusion: str = param("none", choices=("none", "stasis", "smooth"),
                                   help="perfusion falls with the damage Ω (needs `damage`): "
                                        "stasis: ω_b = 0 where Ω ≥ 1; smooth: ω_b e^(−Ω)")
@@ -791,7 +797,9 @@ def _indenter(c: SimpleNamespace):
 
 def _physics(c: SimpleNamespace):
     """At least one of `physics.mechanics` and `physics.temperature`; `physics.volumetric:
-    fbar` or `mixed` needs mechanics; `physics.lumped_capacity` needs temperature."""
+    fbar` or `mixed` needs mechanics; `physics.lumped_capacity` needs temperature;
+    `physics.vertex_layers` names layers of the scene, needs temperature and is not given
+    with `physics.heat_quadrature: vertex`."""
     p = c.physics
     if not (p.mechanics or p.temperature):
         _rule_fail(c, "physics", dict(c.raw.get("physics") or {}),
@@ -801,6 +809,17 @@ def _physics(c: SimpleNamespace):
                    f"{p.volumetric} needs physics.mechanics: true")
     if p.lumped_capacity and not p.temperature:
         _rule_fail(c, "physics.lumped_capacity", True, "needs physics.temperature: true")
+    names = [layer.name for layer in c.layers]
+    for i, name in enumerate(p.vertex_layers):
+        if name not in names:
+            _rule_fail(c, f"physics.vertex_layers[{i}]", name,
+                       "not a layer of this scene (" + ", ".join(names) + ")")
+    if p.vertex_layers and p.heat_quadrature == "vertex":
+        _rule_fail(c, "physics.vertex_layers", list(p.vertex_layers), "physics.heat_quadrature: "
+                   "vertex already takes the vertex rule in every layer")
+    if p.vertex_layers and not p.temperature:
+        _rule_fail(c, "physics.vertex_layers", list(p.vertex_layers),
+                   "needs physics.temperature: true")
 
 
 def _degree(c: SimpleNamespace):
@@ -815,6 +834,8 @@ def _degree(c: SimpleNamespace):
                  "mesh.degree: 2 is built for the standard formulation (F-bar's J̄ and the "
                  "mixed option's Θ, p have their own elements)"),
                 ("physics.heat_quadrature", p.heat_quadrature, p.heat_quadrature == "gauss",
+                 "the vertex rule needs P1/Q1 temperature (mesh.degree: 1)"),
+                ("physics.vertex_layers", list(p.vertex_layers), not p.vertex_layers,
                  "the vertex rule needs P1/Q1 temperature (mesh.degree: 1)"),
                 ("physics.lumped_capacity", p.lumped_capacity, not p.lumped_capacity,
                  "vertex lumping of P2/Q2 gives zero or negative masses; use mesh.degree: 1"),

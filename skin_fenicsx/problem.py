@@ -92,7 +92,8 @@ class SkinProblem:
             u=self.u, theta=self.theta, u_n=self.u_n, theta_n=self.theta_n, v=v, s=s,
             mat=self._damage_feedback(), dt=self.rate, dx=self.dx,
             ds_cool=self.cooling_measure(),
-            h=self.h, theta_ext=self.T_ext, sw=self.switches, fbar=self._jbar)
+            h=self.h, theta_ext=self.T_ext, sw=self.switches, fbar=self._jbar,
+            layer_tags={n: geometry.layer_tag(n) for n in geometry.layer_names})
         self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
         self.bcs = self._boundary_conditions()
         self.initialise()

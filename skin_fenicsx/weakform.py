@@ -38,6 +38,8 @@ Options of the discretisation (``physics`` in a config, see docs/stability.md):
   cooling matrices the Newton matrix of the heat equation is then an M-matrix and backward
   Euler keeps the discrete maximum principle (docs/stability.md).  The conduction of P1
   tetrahedra has constant gradients, so the rule changes only the mass-type terms there.
+  ``vertex_layers`` takes the rule in the named layers only (Gauss in the others), for
+  the flat top layers where the Gauss rule's positive in-plane entries sit.
 * ``lumped_capacity: true``: the capacity term ∫ c_F (ϑ − ϑ_n)/Δt δϑ dV is integrated by
   the vertex rule (weights |cell|/n_vertices at the cell's vertices), which makes its
   matrix diagonal (row-sum lumping for P1 tetrahedra and affine Q1 hexahedra).  Backward
@@ -57,7 +59,7 @@ from . import constitutive as cm
 from .config import Physics
 
 __all__ = ["Material", "Switches", "FBarFields", "MixedFields", "BDF2Rate", "vertex_measure",
-           "coupled_residual"]
+           "heat_measures", "coupled_residual"]
 
 #: Reference-cell volumes (basix reference cells) for the vertex rule.
 _REFERENCE_VOLUME = {"interval": 1.0, "triangle": 0.5, "tetrahedron": 1.0 / 6.0,
@@ -253,11 +255,44 @@ def _momentum(form, P, v, dx, body_force, J_mech, fbar, volumetric: str, P_m=Non
     return form
 
 
-def _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux):
-    """Add Newton cooling on ``ds_cool`` (with the area ratio) and a given flux."""
+def heat_measures(dx, sw, layer_tags=None):
+    """(dx_h, dx_c): the measures of the heat equation's conduction and supply terms and of
+    its capacity term.
+
+    Gauss quadrature ``dx``, the vertex rule (:func:`vertex_measure`) everywhere with
+    ``heat_quadrature: vertex``, or in the cells of the ``vertex_layers`` only (their tags
+    from ``layer_tags``, name -> cell tag of ``dx``'s subdomain data) and Gauss in the other
+    layers; the capacity by the vertex rule also wherever ``lumped_capacity`` is set."""
+    rule = vertex_measure(dx)
+    named = tuple(getattr(sw, "vertex_layers", ()))
+    if getattr(sw, "heat_quadrature", "gauss") == "vertex":
+        return rule, rule
+    lumped = getattr(sw, "lumped_capacity", False)
+    if not named:
+        return dx, (rule if lumped else dx)
+    if layer_tags is None:
+        raise ValueError("physics.vertex_layers needs the layer tags of the cell measure")
+    gauss = tuple(tag for name, tag in layer_tags.items() if name not in named)
+    dx_h = rule(tuple(layer_tags[n] for n in named)) + dx(gauss) if gauss else rule
+    return dx_h, (rule if lumped else dx_h)
+
+
+def _vertex_cooling(sw, layer_tags) -> bool:
+    """Newton cooling by the vertex rule: with ``heat_quadrature: vertex``, or when the top
+    layer (the first of ``layer_tags``) is one of the ``vertex_layers``."""
+    if getattr(sw, "heat_quadrature", "gauss") == "vertex":
+        return True
+    named = getattr(sw, "vertex_layers", ())
+    return bool(named) and layer_tags is not None and next(iter(layer_tags)) in named
+
+
+def _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux,
+                  vertex: bool = False):
+    """Add Newton cooling on ``ds_cool`` (with the area ratio, by the vertex rule if
+    ``vertex``) and a given flux."""
     if ds_cool is not None:
         N = ufl.FacetNormal(ds_cool.ufl_domain())
-        if getattr(sw, "heat_quadrature", "gauss") == "vertex":
+        if vertex:
             ds_cool = vertex_measure(ds_cool)
         ratio = cm.area_ratio(J, C, N, sw.area_ratio if sw.mechanics else "none")
         form += cm.newton_cooling_flux(th, h, theta_ext, ratio) * s * ds_cool
@@ -268,7 +303,8 @@ def _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_fl
 
 def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_cool,
                      h, theta_ext, sw: Switches, body_force=None, extra_supply=None,
-                     flux_data=None, ds_flux=None, fbar: FBarFields | None = None):
+                     flux_data=None, ds_flux=None, fbar: FBarFields | None = None,
+                     layer_tags: dict | None = None):
     """The residual form R_u + R_ϑ (+ R_J̄ with the F-bar option).
 
     Parameters
@@ -289,6 +325,9 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     fbar
         J̄ when ``sw.volumetric`` is ``"fbar"`` (:class:`FBarFields`), Θ and p when it is
         ``"mixed"`` (:class:`MixedFields`).
+    layer_tags
+        Layer name -> cell tag of ``dx``'s subdomain data, top layer first: where
+        ``sw.vertex_layers`` takes the vertex rule (:func:`heat_measures`).
 
     Returns
     -------
@@ -308,9 +347,7 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
         form = _momentum(form, P, v, dx, body_force, J / J_theta, fbar, volumetric, P_m, J)
     if s is not None:
         Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
-        vertex = getattr(sw, "heat_quadrature", "gauss") == "vertex"
-        dx_h = vertex_measure(dx) if vertex else dx
-        dx_c = vertex_measure(dx) if vertex or getattr(sw, "lumped_capacity", False) else dx
+        dx_h, dx_c = heat_measures(dx, sw, layer_tags)
         form += _capacity(mat.c_F, th, theta_n, dt) * s * dx_c - ufl.inner(Q, ufl.grad(s)) * dx_h
         form = _heat_sources(form, th, J, s, dx_h, mat, sw, heating)
         if extra_supply is not None:
@@ -318,7 +355,8 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
         if sw.thermoelastic_heating and sw.mechanics:
             form = _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat,
                                   volumetric, fbar, heating)
-        form = _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux)
+        form = _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux,
+                             _vertex_cooling(sw, layer_tags))
     return form, _diagnostics(F, J, C, P, volumetric, fbar, heating)
 
 

@@ -140,7 +140,9 @@ def _case_label(case: cv.Case) -> str:
         (", lumped capacity" if case.lumped else "") + \
         (", vertex-rule heat terms" if case.heat == "vertex" else "") + \
         (", Kuhn tetrahedra" if case.kuhn else "") + \
-        (", degree 2" if case.degree == 2 else "") + (", GMRES/AMG" if case.amg else "")
+        (", degree 2" if case.degree == 2 else "") + (", GMRES/AMG" if case.amg else "") + \
+        (", vertex rule in " + " and ".join(n.replace("_", " ") for n in case.vertex_layers)
+         if case.vertex_layers else "")
 
 
 def _mesh_lines(analyses) -> list[str]:

@@ -95,6 +95,7 @@ class Case:
     kuhn: bool = False  # Kuhn tetrahedra of the same box grid instead of its hexahedra
     degree: int = 1  # mesh.degree: P1/Q1 or P2/Q2 u and ϑ
     amg: bool = False  # one-field scenes: GMRES on hypre AMG instead of the direct solver
+    vertex_layers: tuple = ()  # physics.vertex_layers: the vertex rule in these layers only
 
     @property
     def name(self) -> str:
@@ -106,7 +107,9 @@ class Case:
         return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}" + \
             ("_lumped" if self.lumped else "") + ("_vertex" if self.heat == "vertex" else "") + \
             ("_kuhn" if self.kuhn else "") + ("_deg2" if self.degree == 2 else "") + \
-            ("_amg" if self.amg else "")
+            ("_amg" if self.amg else "") + \
+            ("_v" + "-".join("".join(w[0] for w in n.split("_")) for n in self.vertex_layers)
+             if self.vertex_layers else "")
 
     def overrides(self, stress_times) -> list[str]:
         """The ``--set`` arguments of the case."""
@@ -131,6 +134,8 @@ class Case:
         out += ["mesh.cell_type=tetrahedron", "mesh.tetrahedra=kuhn"] if self.kuhn else []
         out += [f"mesh.degree={self.degree}"] if self.degree != 1 else []
         out += ["solver.linear=fieldsplit", "solver.blocks=amg"] if self.amg else []
+        out += ["physics.vertex_layers=[" + ", ".join(self.vertex_layers) + "]"] \
+            if self.vertex_layers else []
         return out + ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
 
 

@@ -305,7 +305,8 @@ class Plan:
 
 
 #: the report's plan
-FULL = Plan(shock_config_meshes=("hexahedron, accurate rigid-conductor mesh",))
+FULL = Plan(shock_config_meshes=("hexahedron, paper mesh",
+                                 "hexahedron, accurate rigid-conductor mesh"))
 #: the plumbing check of ``--quick`` (well under a minute): coarse mesh, stages of
 #: 2.5 s, one fast case, locking levels 1-2 (hexahedra) and 1 (tetrahedra) against
 #: level 2, the shock in one step of Δt = 2.5 s
@@ -843,12 +844,16 @@ SHOCK_MESHES = {"hexahedron": {"cell_type": "hexahedron"},
                 "Kuhn tetrahedron": {"cell_type": "tetrahedron", "tetrahedra": "kuhn"}}
 #: A mesh of its own config instead of the demo block's (its mesh section and the cells
 #: of its layers; heat only, on GMRES/AMG): label -> config file.
-SHOCK_CONFIG_MESHES = {"hexahedron, accurate rigid-conductor mesh":
+SHOCK_CONFIG_MESHES = {"hexahedron, paper mesh": ROOT / "configs" / "rigid_conductor.yaml",
+                       "hexahedron, accurate rigid-conductor mesh":
                        ROOT / "configs" / "accurate" / "rigid_conductor.yaml"}
 #: The discretisations of the heat equation's volume terms: label -> ``physics`` keys.
 SHOCK_SCHEMES = {"consistent": {},
                  "lumped": {"lumped_capacity": True},
-                 "vertex": {"heat_quadrature": "vertex"}}
+                 "vertex": {"heat_quadrature": "vertex"},
+                 # the vertex rule in the two flat top layers only, with lumped capacity
+                 "top-vertex": {"lumped_capacity": True,
+                                "vertex_layers": ["stratum_corneum", "viable_epidermis"]}}
 
 
 def shock_scene(scheme: str, dt: float, cell: str = "hexahedron", coarse: bool = False,
@@ -863,8 +868,10 @@ def shock_scene(scheme: str, dt: float, cell: str = "hexahedron", coarse: bool =
     ----------
     scheme
         A key of :data:`SHOCK_SCHEMES`: ``consistent`` (Gauss quadrature), ``lumped``
-        (vertex-rule capacity) or ``vertex`` (every volume term of the heat equation by
-        the vertex rule, ``physics.heat_quadrature: vertex``).
+        (vertex-rule capacity), ``vertex`` (every volume term of the heat equation by
+        the vertex rule, ``physics.heat_quadrature: vertex``) or ``top-vertex`` (lumped
+        capacity, the vertex rule in the stratum corneum and viable epidermis,
+        ``physics.vertex_layers``).
     dt
         The constant time step (s).
     cell
