@@ -383,6 +383,9 @@ class Sensitivity:
 
 #: Above this many dofs `solver.blocks: auto` takes geometric multigrid (docs/scaling.md).
 MG_CROSSOVER_DOFS = 50000
+#: `solver.linear: auto` for heat-only scenes: MUMPS up to this many estimated dofs, GMRES on
+#: hypre AMG (fieldsplit with `solver.blocks: amg`) above (docs/heat_stacks.md)
+HEAT_AMG_CROSSOVER_DOFS = 50000
 
 _MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
 
@@ -393,7 +396,9 @@ class SolverSpec:
     linear: str = param("auto", choices=("auto", "mumps", "fieldsplit"),
                         resolves="fieldsplit for coupled u-ϑ scenes (mechanics and "
                                  "temperature, volumetric standard, mumps_blr 0, no "
-                                 "lag_jacobian), mumps otherwise; a record built in code "
+                                 "lag_jacobian) and for heat-only scenes of more than "
+                                 f"{HEAT_AMG_CROSSOVER_DOFS} estimated dofs (docs/"
+                                 "heat_stacks.md), mumps otherwise; a record built in code "
                                  "without a scene takes mumps",
                         help="linear solver stack (docs/performance.md)")
     quadrature_degree: int = param(2, check=Check(lambda v: 1 <= v <= 8, "must lie in 1..8"),
@@ -426,7 +431,9 @@ class SolverSpec:
                               "iterations)")
     blocks: str = param("auto", choices=("auto", "amg", "direct", "mg"),
                         resolves="mg for coupled fieldsplit scenes on a tensor-product mesh "
-                                 f"of more than {MG_CROSSOVER_DOFS} dofs, direct otherwise",
+                                 f"of more than {MG_CROSSOVER_DOFS} dofs, amg for heat-only "
+                                 f"ones of more than {HEAT_AMG_CROSSOVER_DOFS}, direct "
+                                 "otherwise",
                         help="fieldsplit stack: direct (MUMPS on each block, ϑ first), mg "
                              "(geometric multigrid on u over the nested mesh levels, "
                              "BoomerAMG on ϑ; docs/scaling.md) or amg (GAMG on u, "
@@ -876,16 +883,22 @@ def _time(c: SimpleNamespace):
 
 def _solver_stack(c: SimpleNamespace):
     """`solver.linear: auto` becomes fieldsplit for coupled u-ϑ scenes (mechanics and
-    temperature on, volumetric standard, mumps_blr 0, no lag_jacobian), mumps otherwise."""
+    temperature on, volumetric standard, mumps_blr 0, no lag_jacobian) and for heat-only
+    scenes above `HEAT_AMG_CROSSOVER_DOFS` (with AMG), mumps otherwise; `solver.blocks:
+    auto` becomes mg for coupled box-grid scenes above `MG_CROSSOVER_DOFS`, amg for
+    heat-only ones above `HEAT_AMG_CROSSOVER_DOFS`, direct otherwise."""
     s, p = c.solver, c.physics
+    plain = s.mumps_blr == 0 and not s.lag_jacobian
+    big_heat = p.temperature and not p.mechanics and c.mesh.file is None \
+        and _estimated_dofs(c) > HEAT_AMG_CROSSOVER_DOFS
     if s.linear == "auto":
         two_fields = p.mechanics and p.temperature and p.volumetric == "standard"
-        plain = s.mumps_blr == 0 and not s.lag_jacobian
-        s.linear = "fieldsplit" if two_fields and plain else "mumps"
+        s.linear = "fieldsplit" if (two_fields or big_heat) and plain else "mumps"
     if s.blocks == "auto":
         big = _estimated_dofs(c) > MG_CROSSOVER_DOFS
         s.blocks = "mg" if s.linear == "fieldsplit" and _lattice_mesh(c) and big \
-            and p.mechanics and c.mesh.degree == 1 else "direct"
+            and p.mechanics and c.mesh.degree == 1 else \
+            "amg" if s.linear == "fieldsplit" and big_heat else "direct"
 
 
 def _lattice_mesh(c: SimpleNamespace) -> bool:

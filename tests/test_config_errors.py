@@ -65,6 +65,13 @@ CASES = {
                                ["output.fields_at", "25.0", "[0, 10]"]),
     "snapshot before the start": ("output: {fields_at: [-1.0, 50.0]}\n",
                                   ["output.fields_at", "-1.0", "[0, 50]"]),
+    "vertex rule in an unknown layer": ("physics: {vertex_layers: [stratum_corneum, epidermis]}\n",
+                                        ["physics.vertex_layers[1]", "'epidermis'",
+                                         "not a layer", "viable_epidermis"]),
+    "vertex rule in some layers and in all": ("physics: {heat_quadrature: vertex, "
+                                              "vertex_layers: [dermis]}\n",
+                                              ["physics.vertex_layers", "['dermis']",
+                                               "every layer"]),
     "malformed yaml": ("time: {dt_max: 0.5\nname: x\n", ["malformed YAML", "line"]),
     "top level not a mapping": ("- a\n- b\n", ["top level", "mapping"]),
 }

@@ -69,6 +69,7 @@ def test_degree2_config_rules():
             (dict(physics={"volumetric": "mixed"}), "physics.volumetric", "mixed"),
             (dict(physics={"heat_quadrature": "vertex"}), "physics.heat_quadrature", "vertex"),
             (dict(physics={"lumped_capacity": True}), "physics.lumped_capacity", "True"),
+            (dict(physics={"vertex_layers": ["dermis"]}), "physics.vertex_layers", "dermis"),
             (dict(solver={"linear": "fieldsplit", "blocks": "mg"}), "solver.blocks", "mg")):
         data = small_scene(mesh={"degree": 2}, **sections)
         with pytest.raises(ConfigError, match=re.escape(key)) as err:

@@ -577,6 +577,31 @@ def test_the_accurate_rigid_conductor_mesh_keeps_the_shock_within_a_tenth_of_a_k
     assert cons["violation_cold_K"] > 0.1, cons
 
 
+def test_the_vertex_rule_named_in_every_layer_is_the_vertex_heat_quadrature():
+    """`physics.vertex_layers` naming all four layers (with the lumped capacity) gives the
+    same heat equation as `physics.heat_quadrature: vertex`: the same shock to round-off;
+    naming only the top layers gives another one."""
+    every = ST.shock_scene("top-vertex", 0.5, coarse=True, t_end=1.0)
+    every["physics"]["vertex_layers"] = [la["name"] for la in every["layers"]]
+    a = ST.run_case(every, COMM)
+    b = ST.run_case(ST.shock_scene("vertex", 0.5, coarse=True, t_end=1.0), COMM)
+    top = ST.run_case(ST.shock_scene("top-vertex", 0.5, coarse=True, t_end=1.0), COMM)
+    for key in ("T_min_C", "T_max_C"):
+        assert a[key] == pytest.approx(b[key], abs=1e-9), (a, b)
+    assert abs(top["T_min_C"] - b["T_min_C"]) > 1e-3, (top, b)
+
+
+def test_the_top_layer_vertex_rule_keeps_the_demo_shock_within_a_tenth_of_a_kelvin():
+    """The demo mesh (0.02 mm × 0.5 mm stratum corneum cells) with the lumped capacity and
+    the vertex rule in the stratum corneum and viable epidermis only
+    (`physics.vertex_layers`): the 90 °C shock at Δt = 0.05 s stays within 0.1 K of 37 °C,
+    where the lumped capacity alone undershoots by kelvins."""
+    top = ST.run_case(ST.shock_scene("top-vertex", 0.05, t_end=0.5), COMM)
+    assert top["status"] == "converged" and top["violation_cold_K"] < 0.1, top
+    lumped = ST.run_case(ST.shock_scene("lumped", 0.05, t_end=0.5), COMM)
+    assert lumped["violation_cold_K"] > 1.0, lumped
+
+
 @pytest.mark.parametrize("cell", ["hexahedron", "Kuhn tetrahedron"])
 def test_vertex_heat_terms_give_an_m_matrix(cell):
     """The heat-only Newton matrix (capacity, conduction, perfusion, cooling) has no

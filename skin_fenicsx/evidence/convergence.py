@@ -95,6 +95,7 @@ class Case:
     kuhn: bool = False  # Kuhn tetrahedra of the same box grid instead of its hexahedra
     degree: int = 1  # mesh.degree: P1/Q1 or P2/Q2 u and ϑ
     amg: bool = False  # one-field scenes: GMRES on hypre AMG instead of the direct solver
+    mumps: bool = False  # solver.linear: mumps, whatever `auto` would take
     vertex_layers: tuple = ()  # physics.vertex_layers: the vertex rule in these layers only
 
     @property
@@ -107,7 +108,7 @@ class Case:
         return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}" + \
             ("_lumped" if self.lumped else "") + ("_vertex" if self.heat == "vertex" else "") + \
             ("_kuhn" if self.kuhn else "") + ("_deg2" if self.degree == 2 else "") + \
-            ("_amg" if self.amg else "") + \
+            ("_amg" if self.amg else "") + ("_mumps" if self.mumps else "") + \
             ("_v" + "-".join("".join(w[0] for w in n.split("_")) for n in self.vertex_layers)
              if self.vertex_layers else "")
 
@@ -134,6 +135,7 @@ class Case:
         out += ["mesh.cell_type=tetrahedron", "mesh.tetrahedra=kuhn"] if self.kuhn else []
         out += [f"mesh.degree={self.degree}"] if self.degree != 1 else []
         out += ["solver.linear=fieldsplit", "solver.blocks=amg"] if self.amg else []
+        out += ["solver.linear=mumps"] if self.mumps else []
         out += ["physics.vertex_layers=[" + ", ".join(self.vertex_layers) + "]"] \
             if self.vertex_layers else []
         return out + ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
@@ -197,6 +199,23 @@ def _configs(scene: str, search: bool = True) -> tuple:
               if accurate.is_file() else ()))
 
 
+#: the flat top layers, where the Gauss rule breaks the maximum principle (docs/stability.md)
+TOP_LAYERS = ("stratum_corneum", "viable_epidermis")
+
+
+def _top_vertex_cases(rigid: bool) -> tuple:
+    """The lumped capacity alone and with the vertex rule in the top layers
+    (``physics.vertex_layers``, the *top-vertex* heat terms of docs/stability.md) on the
+    demo mesh at 0.01 K, and (rigid conductor) at fixed Δt = 0.5 s and in the paper's
+    setting: what the maximum-principle option costs on the shipped meshes."""
+    out = (Case("G1", 0, "bdf2", tol_T=0.01, lumped=True),
+           Case("G1", 0, "bdf2", tol_T=0.01, lumped=True, vertex_layers=TOP_LAYERS))
+    if rigid:
+        out += tuple(Case(m, 0, s, 0.5, lumped=True, vertex_layers=v)
+                     for m, s in (("G1", "bdf2"), ("P", "be")) for v in ((), TOP_LAYERS))
+    return out
+
+
 def _tols(level, tols, base="G1", t_end=50.0):
     return tuple(Case(base, level, "bdf2", tol_T=tol, t_end=t_end) for tol in tols)
 
@@ -214,7 +233,8 @@ STUDIES = {
     # the coupled scene: levels at fixed Δt = 0.5 s (the finest level is the cost limit)
     "full": Study("full", tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2)),
                   _tols(0, (0.1, 0.01, 0.001)),
-                  _configs("full", search=False) + _vertex_cases((0,), (0, 1)),
+                  _configs("full", search=False) + _vertex_cases((0,), (0, 1))
+                  + _top_vertex_cases(False),
                   alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,))),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
     # (level 2 with GMRES on AMG: MUMPS took 2710 s for it on one rank)
@@ -222,7 +242,8 @@ STUDIES = {
                              tuple(Case("G1", k, "bdf2", tol_T=0.01, amg=k == 2)
                                    for k in (0, 1, 2)),
                              _tols(0, (0.1, 0.01, 0.001)),
-                             _configs("rigid_conductor") + _vertex_cases((0, 1), (0, 1, 2)),
+                             _configs("rigid_conductor") + _vertex_cases((0, 1), (0, 1, 2))
+                             + _top_vertex_cases(True),
                              alt_space=tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2))),
     "smoke": Study("full", tuple(Case("T", k, "bdf2", 0.5, t_end=2.0) for k in (0, 1, 2)),
                    _tols(0, (0.3, 0.1, 0.03), "T", 2.0),

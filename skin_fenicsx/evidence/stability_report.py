@@ -405,13 +405,19 @@ def _shock_section(shock: dict) -> list[str]:
          "principle (heat only: the allowance is zero but for q_met, 1e-4 K/s). "
          "Hexahedra: the demo mesh; tetrahedra: the same block and layers (gmsh, "
          "prisms split into tetrahedra); Kuhn tetrahedra: the demo's hexahedra, each split "
-         "into six orthoschemes (`mesh.tetrahedra: kuhn`, the same nodes). Heat terms: "
+         "into six orthoschemes (`mesh.tetrahedra: kuhn`, the same nodes); *paper mesh* "
+         "and *accurate rigid-conductor mesh*: the mesh sections and layer cells of "
+         "configs/rigid_conductor.yaml (0.01 mm × 0.5 mm stratum corneum cells) and "
+         "configs/accurate/rigid_conductor.yaml (0.01 mm × 0.0625 mm), heat only, GMRES on "
+         "AMG. Heat terms: "
          "*consistent* (Gauss quadrature), *lumped* (the capacity by the vertex rule, "
          "`physics.lumped_capacity`), *vertex* (capacity, conduction, perfusion and "
-         "metabolic heat by the vertex rule, `physics.heat_quadrature: vertex`). What the "
-         "vertex rule costs in accuracy on the probe curves of the paper's scenes, "
-         "against the converged reference, is in docs/accuracy.md (rows *vertex-rule heat "
-         "terms* and *Kuhn tetrahedra*).", "",
+         "metabolic heat by the vertex rule, `physics.heat_quadrature: vertex`), "
+         "*top-vertex* (the lumped capacity, and the vertex rule in the stratum corneum and "
+         "viable epidermis only, `physics.vertex_layers`). What each costs in accuracy on "
+         "the probe curves of the paper's scenes, against the converged reference, is in "
+         "docs/accuracy.md (rows *lumped capacity*, *vertex-rule heat terms*, *vertex rule "
+         "in stratum corneum and viable epidermis* and *Kuhn tetrahedra*).", "",
          table(["model", "cell", "Δt s", "heat terms", "ϑ min °C (t s)",
                 "where (x, y, depth) mm", "ϑ max °C", "cold allowance K",
                 "violation below K", "violation above K"],
