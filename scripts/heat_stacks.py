@@ -3,7 +3,7 @@
 
 Runs every case not stored under OUT/heat_stacks/ (each its own ``mpirun -n RANKS
 skin-fenicsx run``), then writes the report; it sets the crossover of ``solver.linear:
-auto`` for heat-only scenes.  Cases: :mod:`skin_fenicsx.evidence.heat_stacks`.  About 30
+auto`` for heat-only scenes.  Cases: :mod:`skin_fenicsx.evidence.heat_stacks`.  About 20
 minutes on 2 cores.
 
 ``--quick``: two runs of 1 s on the coarsest level, written to a temporary folder.

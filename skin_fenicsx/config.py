@@ -383,9 +383,13 @@ class Sensitivity:
 
 #: Above this many dofs `solver.blocks: auto` takes geometric multigrid (docs/scaling.md).
 MG_CROSSOVER_DOFS = 50000
-#: `solver.linear: auto` for heat-only scenes: MUMPS up to this many estimated dofs, GMRES on
-#: hypre AMG (fieldsplit with `solver.blocks: amg`) above (docs/heat_stacks.md)
-HEAT_AMG_CROSSOVER_DOFS = 50000
+#: `solver.linear: auto` for heat-only scenes with error control (`time.tol_T`): MUMPS up to
+#: this many estimated dofs, GMRES on hypre AMG (fieldsplit, `solver.blocks: amg`) above.
+#: With error control AMG took 0.78 / 0.63 / 0.49 of MUMPS's time at 1,500 / 10,469 / 78,033
+#: dofs; at a fixed step MUMPS's kept factors were faster at every size up to 602,000 dofs
+#: (docs/heat_stacks.md).  Below this size the saving is under a second a run, and the
+#: answer does not depend on a Krylov tolerance.
+HEAT_AMG_CROSSOVER_DOFS = 10000
 
 _MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
 
@@ -396,9 +400,10 @@ class SolverSpec:
     linear: str = param("auto", choices=("auto", "mumps", "fieldsplit"),
                         resolves="fieldsplit for coupled u-ϑ scenes (mechanics and "
                                  "temperature, volumetric standard, mumps_blr 0, no "
-                                 "lag_jacobian) and for heat-only scenes of more than "
-                                 f"{HEAT_AMG_CROSSOVER_DOFS} estimated dofs (docs/"
-                                 "heat_stacks.md), mumps otherwise; a record built in code "
+                                 "lag_jacobian) and for heat-only scenes with time.tol_T "
+                                 f"of more than {HEAT_AMG_CROSSOVER_DOFS} estimated dofs "
+                                 "(docs/heat_stacks.md), mumps otherwise; a record built in "
+                                 "code "
                                  "without a scene takes mumps",
                         help="linear solver stack (docs/performance.md)")
     quadrature_degree: int = param(2, check=Check(lambda v: 1 <= v <= 8, "must lie in 1..8"),
@@ -431,8 +436,8 @@ class SolverSpec:
                               "iterations)")
     blocks: str = param("auto", choices=("auto", "amg", "direct", "mg"),
                         resolves="mg for coupled fieldsplit scenes on a tensor-product mesh "
-                                 f"of more than {MG_CROSSOVER_DOFS} dofs, amg for heat-only "
-                                 f"ones of more than {HEAT_AMG_CROSSOVER_DOFS}, direct "
+                                 f"of more than {MG_CROSSOVER_DOFS} dofs, amg for the heat-only "
+                                 "fieldsplit scenes that `linear: auto` makes so, direct "
                                  "otherwise",
                         help="fieldsplit stack: direct (MUMPS on each block, ϑ first), mg "
                              "(geometric multigrid on u over the nested mesh levels, "
@@ -884,13 +889,13 @@ def _time(c: SimpleNamespace):
 def _solver_stack(c: SimpleNamespace):
     """`solver.linear: auto` becomes fieldsplit for coupled u-ϑ scenes (mechanics and
     temperature on, volumetric standard, mumps_blr 0, no lag_jacobian) and for heat-only
-    scenes above `HEAT_AMG_CROSSOVER_DOFS` (with AMG), mumps otherwise; `solver.blocks:
-    auto` becomes mg for coupled box-grid scenes above `MG_CROSSOVER_DOFS`, amg for
-    heat-only ones above `HEAT_AMG_CROSSOVER_DOFS`, direct otherwise."""
+    scenes with error control in ϑ above `HEAT_AMG_CROSSOVER_DOFS` (with AMG), mumps
+    otherwise; `solver.blocks: auto` becomes mg for coupled box-grid scenes above
+    `MG_CROSSOVER_DOFS`, amg for those heat-only ones, direct otherwise."""
     s, p = c.solver, c.physics
     plain = s.mumps_blr == 0 and not s.lag_jacobian
-    big_heat = p.temperature and not p.mechanics and c.mesh.file is None \
-        and _estimated_dofs(c) > HEAT_AMG_CROSSOVER_DOFS
+    big_heat = p.temperature and not p.mechanics and c.time.tol_T is not None \
+        and c.mesh.file is None and _estimated_dofs(c) > HEAT_AMG_CROSSOVER_DOFS
     if s.linear == "auto":
         two_fields = p.mechanics and p.temperature and p.volumetric == "standard"
         s.linear = "fieldsplit" if (two_fields or big_heat) and plain else "mumps"

@@ -206,27 +206,30 @@ def test_auto_picks_the_block_stack_for_coupled_scenes():
     assert fbar.linear == "mumps"
     heat = config_from_dict({"physics": {"mechanics": False}}, source="x.yaml").solver
     assert heat.linear == "mumps"
+    assert config_from_dict({"solver": {"linear": "mumps"}}, source="x.yaml").solver.linear \
+        == "mumps"
 
 
-def test_auto_picks_amg_for_large_heat_only_scenes():
-    """Heat only: MUMPS up to HEAT_AMG_CROSSOVER_DOFS estimated dofs, GMRES on AMG above
-    (docs/heat_stacks.md); a stack that is given is kept."""
+def test_auto_picks_amg_for_large_error_controlled_heat_only_scenes():
+    """Heat only with error control in ϑ: MUMPS up to HEAT_AMG_CROSSOVER_DOFS estimated
+    dofs, GMRES on AMG above; at a fixed step MUMPS at any size (docs/heat_stacks.md); a
+    stack that is given is kept."""
     from skin_fenicsx.config import HEAT_AMG_CROSSOVER_DOFS, _estimated_dofs
 
     small = {"mesh": {"patch_cells": 2, "outer_cells": 7, "outer_progression": 1.3},
-             "physics": {"mechanics": False},
+             "physics": {"mechanics": False}, "time": {"scheme": "bdf2", "tol_T": 0.02},
              "layers": [{"name": n, "cells": c} for n, c in
                         zip(("stratum_corneum", "viable_epidermis", "dermis",
                              "subcutaneous_fat"), (1, 2, 5, 6))]}
-    for k, want in ((0, ("mumps", "direct")), (3, ("fieldsplit", "amg"))):
+    for k, want in ((0, ("mumps", "direct")), (1, ("fieldsplit", "amg"))):
         tree = dict(small, mesh=dict(small["mesh"], refine=k))
         cfg = config_from_dict(tree, source="x.yaml")
-        assert (_estimated_dofs(cfg) > HEAT_AMG_CROSSOVER_DOFS) == (k == 3)
+        assert (_estimated_dofs(cfg) > HEAT_AMG_CROSSOVER_DOFS) == (k == 1)
         assert (cfg.solver.linear, cfg.solver.blocks) == want, k
         given = config_from_dict(dict(tree, solver={"linear": "mumps"}), source="x.yaml")
         assert given.solver.linear == "mumps"
-    assert config_from_dict({"solver": {"linear": "mumps"}}, source="x.yaml").solver.linear \
-        == "mumps"
+    fixed = dict(small, mesh=dict(small["mesh"], refine=3), time={"dt_max": 0.5})
+    assert config_from_dict(fixed, source="x.yaml").solver.linear == "mumps"
 
 
 @pytest.mark.serial

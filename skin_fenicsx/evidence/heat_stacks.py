@@ -95,14 +95,22 @@ def rows(out: Path, scene: str = "rigid_conductor") -> list[dict]:
 
 def crossovers(found: list[dict]) -> dict:
     """Per time setting: the dofs where AMG's wall time meets MUMPS's (log-log
-    interpolation, :func:`skin_fenicsx.evidence.scaling.crossover`; None if it does not
-    cross within the levels)."""
+    interpolation, :func:`skin_fenicsx.evidence.scaling.crossover`), or, where they do
+    not cross within the levels, the stack that is faster at every level."""
     out = {}
     for scheme in dict.fromkeys(r["scheme"] for r in found):
         both = [r for r in found if r["scheme"] == scheme and r["direct"] and r["amg"]]
         direct = {r["direct"]["dofs"]: r["direct"]["wall"] for r in both}
         amg = {r["direct"]["dofs"]: r["amg"]["wall"] for r in both}
-        out[scheme] = crossover(direct, amg)
+        at = crossover(direct, amg)
+        if at is not None:
+            out[scheme] = f"{at:,.0f} dofs"
+        elif both:
+            faster = {r["time_ratio"] < 1.0 for r in both}
+            out[scheme] = ("AMG" if faster == {True} else "MUMPS" if faster == {False}
+                           else "neither") + " faster at every level"
+        else:
+            out[scheme] = "—"
     return out
 
 
@@ -117,8 +125,10 @@ def render(out: Path, doc: Path, command: str, ranks: int, scene: str = "rigid_c
     body = []
     for r in found:
         d, a = r["direct"] or {}, r["amg"] or {}
-        body.append([REGIMES[r["scheme"]][0], str(r["level"]), _f(d.get("dofs"), "{:d}"),
-                     _f(d.get("steps"), "{:d}"), _f(d.get("newton"), "{:d}"),
+        body.append([REGIMES[r["scheme"]][0], str(r["level"]), _f(d.get("dofs"), "{:,d}"),
+                     _f(d.get("steps"), "{:d}"),
+                     _f(d.get("newton"), "{:d}") + " / " + _f(a.get("newton"), "{:d}"),
+                     _f(a.get("linear"), "{:d}"),
                      _f(d.get("wall"), "{:.1f}"), _f(a.get("wall"), "{:.1f}"),
                      _f(r.get("time_ratio"), "{:.2f}"), _f(d.get("rss"), "{:.0f}"),
                      _f(a.get("rss"), "{:.0f}"), _f(r.get("memory_ratio"), "{:.2f}"),
@@ -137,15 +147,23 @@ def render(out: Path, doc: Path, command: str, ranks: int, scene: str = "rigid_c
          "kept the same way).  Wall time of the whole `mpirun` job but start-up (form "
          "compilation included when a form was new), peak resident memory of the largest "
          "rank, and the largest difference of the probe curves of the two stacks.", "",
-         table(["time setting", "level", "dofs", "steps", "Newton", "MUMPS s", "AMG s",
+         table(["time setting", "level", "dofs", "steps", "Newton MUMPS / AMG",
+                "GMRES (AMG)", "MUMPS s", "AMG s",
                 "time AMG / MUMPS", "MUMPS MB/rank", "AMG MB/rank", "memory AMG / MUMPS",
                 "probe difference K"], body), "",
          "Crossover (AMG faster above): " + "; ".join(
-             f"{REGIMES[s][0]}: {_f(x, '{:,.0f}')} dofs" if x else
-             f"{REGIMES[s][0]}: none within the levels" for s, x in cross.items()) + ".  "
-         f"`solver.linear: auto` takes AMG for heat-only scenes above "
+             f"{REGIMES[s][0]}: {x}" for s, x in cross.items()) + ".  "
+         "At a fixed step the kept MUMPS factors serve every step and each Newton "
+         "iteration is one pair of triangular solves; with error control the step, and "
+         "so the matrix, changes nearly every step, and a new AMG hierarchy costs far "
+         "less than a new factorisation.  `solver.linear: auto` therefore takes AMG for "
+         "heat-only scenes with error control in ϑ (`time.tol_T`) above "
          f"{HEAT_AMG_CROSSOVER_DOFS:,} estimated dofs (`HEAT_AMG_CROSSOVER_DOFS` in "
-         "skin_fenicsx/config.py).", ""]
+         "skin_fenicsx/config.py) and MUMPS for the others.  Memory sets the other "
+         "limit: the factors grow faster than the AMG hierarchy (column *memory AMG / "
+         "MUMPS*), so a fixed-step scene well above the largest level here needs "
+         "`solver.linear: fieldsplit` with `solver.blocks: amg` to fit in memory, at the "
+         "time ratio of the table.", ""]
     doc = Path(doc)
     doc.parent.mkdir(parents=True, exist_ok=True)
     doc.write_text("\n".join(L))
