@@ -403,8 +403,7 @@ class SolverSpec:
                                  "lag_jacobian) and for heat-only scenes with time.tol_T "
                                  f"of more than {HEAT_AMG_CROSSOVER_DOFS} estimated dofs "
                                  "(docs/heat_stacks.md), mumps otherwise; a record built in "
-                                 "code "
-                                 "without a scene takes mumps",
+                                 "code without a scene takes mumps",
                         help="linear solver stack (docs/performance.md)")
     quadrature_degree: int = param(2, check=Check(lambda v: 1 <= v <= 8, "must lie in 1..8"),
                                    help="quadrature degree of the forms (4 when not given "
@@ -437,7 +436,7 @@ class SolverSpec:
     blocks: str = param("auto", choices=("auto", "amg", "direct", "mg"),
                         resolves="mg for coupled fieldsplit scenes on a tensor-product mesh "
                                  f"of more than {MG_CROSSOVER_DOFS} dofs, amg for the heat-only "
-                                 "fieldsplit scenes that `linear: auto` makes so, direct "
+                                 "scenes that `linear: auto` puts on fieldsplit, direct "
                                  "otherwise",
                         help="fieldsplit stack: direct (MUMPS on each block, ϑ first), mg "
                              "(geometric multigrid on u over the nested mesh levels, "
