@@ -62,9 +62,9 @@ def run(scene: str, out: Path, ranks: int, force: bool = False) -> None:
 
 def _info(path: Path) -> dict | None:
     run_dir = RunDirectory(path)
-    if not run_dir.is_run() or run_dir.summary().get("status") != "completed":
+    s = run_dir.summary() if run_dir.is_run() else {}
+    if s.get("status") != "completed":
         return None
-    s = run_dir.summary()
     steps = s.get("steps") or {}
     return dict(dofs=s.get("dofs"), wall=s.get("wall_time_s"), rss=s.get("peak_rss_mb_per_rank"),
                 steps=steps.get("steps"), newton=steps.get("newton"),
@@ -136,7 +136,7 @@ def render(out: Path, doc: Path, command: str, ranks: int, scene: str = "rigid_c
     revs = sorted({x["rev"] for r in found for x in (r["direct"], r["amg"]) if x and x["rev"]})
     L = ["# Heat-only scenes: MUMPS against GMRES on AMG", "",
          f"Written by `{command}` from the runs under `{Path(out).name}/heat_stacks/`; do not "
-         "edit by hand.  " + stack_line() + f"  Report at code revision {revision()}; runs at "
+         "edit by hand.  " + stack_line() + f".  Report at code revision {revision()}; runs at "
          + (", ".join(revs) or "—") + f"; {ranks} ranks per run unless the runs say otherwise.",
          "",
          "The rigid conductor (configs/rigid_conductor.yaml: heat conduction, perfusion, "
