@@ -1,9 +1,10 @@
 """Heat-only scenes: the direct stack against GMRES on AMG, over the size of the mesh.
 
-`solver.linear: auto` gives a heat-only scene (``physics.mechanics: false``) MUMPS on the
-whole temperature system unless it is larger than :data:`~skin_fenicsx.config.
-HEAT_AMG_CROSSOVER_DOFS`; above it, GMRES on hypre BoomerAMG (``solver.linear:
-fieldsplit``, ``solver.blocks: amg``).  This study measures where the two cross.
+`solver.linear: auto` gives a heat-only scene (``physics.mechanics: false``) with error
+control in ϑ (``time.tol_T``) GMRES on hypre BoomerAMG (``solver.linear: fieldsplit``,
+``solver.blocks: amg``) when it is larger than :data:`~skin_fenicsx.config.
+HEAT_AMG_CROSSOVER_DOFS`, and MUMPS on the whole temperature system otherwise (fixed
+steps, small scenes).  This study measures the two stacks against each other.
 
 Every case is the rigid conductor (configs/rigid_conductor.yaml) on the nested levels of
 the demo mesh G1 (1,500 / 10,469 / 78,033 / 602,000 dofs), over its first :data:`T_END`
@@ -37,11 +38,11 @@ LEVELS = {"be": (0, 1, 2, 3), "bdf2": (0, 1, 2)}
 #: The two time settings: scheme -> (label, case keywords).
 REGIMES = {"be": ("backward Euler, fixed Δt 0.5 s", dict(dt=0.5)),
            "bdf2": ("BDF2, tol_T 0.02 K", dict(dt=None, tol_T=0.02))}
-STACKS = {False: "MUMPS", True: "GMRES/AMG"}
 
 
 def study(scene: str = "rigid_conductor") -> cv.Study:
-    """The study whose scene file the cases run (``smoke``: the same scene, 1 s)."""
+    """The study whose scene file the cases run (the rigid conductor for every ``scene``;
+    the smoke cases differ in their end time only)."""
     return cv.Study("rigid_conductor", (), (), stress_times=(T_END,))
 
 
@@ -76,14 +77,12 @@ def rows(out: Path, scene: str = "rigid_conductor") -> list[dict]:
     """One dict per (time setting, level) whose two runs are stored: their figures, the
     ratios AMG / MUMPS of wall time and peak memory and the probe difference."""
     base = Path(out) / "heat_stacks"
-    found = {}
-    for c in cases(scene):
-        found[(c.scheme, c.level, c.amg)] = (c, _info(base / c.name))
+    found = {(c.scheme, c.level, c.amg): _info(base / c.name) for c in cases(scene)}
     out_rows = []
-    for (scheme, level, amg), (case, info) in found.items():
+    for (scheme, level, amg), info in found.items():
         if amg:
             continue
-        other = found.get((scheme, level, True), (None, None))[1]
+        other = found.get((scheme, level, True))
         row = dict(scheme=scheme, level=level, direct=info, amg=other)
         if info and other:
             row.update(time_ratio=other["wall"] / info["wall"],
