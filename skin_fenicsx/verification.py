@@ -385,6 +385,10 @@ class ManufacturedProblem:
         self._dt_prev = dt
         return res
 
+    def set_exact_state(self, t: float) -> None:
+        """The iterate ``w`` <- the interpolated exact solution at time ``t``."""
+        self._set_exact(self.w, t)
+
     def solve_again(self, t_new: float):
         """Newton from the current iterate for the data at ``t_new`` (after a change of
         the exact solution's constants: continuation in the data); the state is kept."""
@@ -428,6 +432,62 @@ class ManufacturedProblem:
         out["top.normal_flux"] = rms(self.data["normal_flux"], self._ds_top)
         out["top.traction"] = rms(self.data["traction"], self._ds_top)
         return out
+
+    def displacement_spectrum(self, k: int = 3, shift: float = 1000.0) -> dict:
+        """The ``k`` smallest eigenvalues of K_uu x = λ M x at the current state ``w``.
+
+        K_uu is the displacement block of the Jacobian on the free (non-Dirichlet) dofs,
+        the Hessian of the potential energy in u at fixed ϑ (the MMS loads are dead);
+        M is the L2 mass matrix of u on the same dofs, so λ (N/mm⁴) does not depend on
+        the mesh size through the basis.  On nested meshes the conforming spaces grow,
+        and the smallest λ of the finer one is at most that of the coarser (Rayleigh-Ritz,
+        up to quadrature): a negative λ on some mesh means that the energy's second
+        variation at the state is indefinite, that is, the equilibrium is unstable and
+        Newton's Jacobian passes through singular points on the way to it.  Serial only:
+        SciPy shift-invert at σ = −``shift``, which returns the smallest eigenvalues when
+        all are above σ (σ is lowered fourfold until the smallest found is).
+
+        Returns
+        -------
+        dict
+            ``values``: the eigenvalues, ascending; ``top_share``: the share of the lowest
+            mode's squared nodal values on the top face Z = 1 and the node plane below it.
+        """
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as sla
+        if self.mesh.comm.size > 1:
+            raise RuntimeError("displacement_spectrum runs on one rank")
+        w, dw = ufl.TestFunction(self.W), ufl.TrialFunction(self.W)
+        mass = fem.form(ufl.inner(ufl.split(dw)[0], ufl.split(w)[0])
+                        * ufl.dx(domain=self.mesh))
+        self._interpolate_exact(float(self.t_new.value))
+
+        def csr(form):
+            A = fem_petsc.assemble_matrix(form)
+            A.assemble()
+            ai, aj, av = A.getValuesCSR()
+            out = sp.csr_matrix((av, aj, ai), shape=A.getSize())
+            A.destroy()
+            return out
+
+        fixed = np.concatenate([bc.dof_indices()[0] for bc in self.bcs])
+        keep = ~np.isin(self.map_u, fixed)
+        free = np.asarray(self.map_u)[keep]
+        bs = self.V_u.dofmap.index_map_bs  # map_u runs over the collapsed dofs, node-major
+        z = np.repeat(self.V_u.tabulate_dof_coordinates()[:, 2], bs)[:len(keep)][keep]
+        K = csr(self.newton.J_form)[free][:, free]
+        K = (0.5 * (K + K.T)).tocsc()
+        M = csr(mass)[free][:, free].tocsc()
+        while True:
+            vals, vecs = sla.eigsh(K, k=k, M=M, sigma=-shift, which="LM")
+            order = np.argsort(vals)
+            if vals[order[0]] > -0.5 * shift:
+                break
+            shift *= 4.0
+        planes = np.unique(np.round(z, 12))
+        mode = vecs[:, order[0]] ** 2
+        return dict(values=vals[order],
+                    top_share=float(mode[z >= planes[-2] - 1e-9].sum() / mode.sum()))
 
     def destroy(self):
         self.newton.destroy()

@@ -65,14 +65,30 @@ def test_energy_balance_rigid_conductor():
     assert not ev.failed(ev.energy_checks(out))
 
 
-def test_amplitude_continuation_runs_each_amplitude_from_the_last():
-    """On 4³ hexahedra every amplitude up to 2 converges from the one before, in a few
-    Newton steps (the 16³ study of docs/verification.md stops where this one does not)."""
-    from skin_fenicsx.evidence.verify import CONTINUATION, amplitude_continuation
+@pytest.mark.serial
+def test_the_amplitude_two_manufactured_state_is_an_unstable_equilibrium():
+    """ν = 0.48, hexahedra: the displacement Hessian at the exact state is positive at
+    amplitude 1 and has a negative eigenvalue at amplitude 2 on 16³, whose mode sits on
+    the traction face; on the nested 8³ mesh the same λ is higher (Rayleigh-Ritz)."""
+    rows = ev.manufactured_stability(sizes=(8, 16), amplitudes=(1.0, 2.0))
+    lam = {(r["n"], r["amplitude"]): r for r in rows}
+    _report("lowest λ of K_uu over M", rows, ("n", "amplitude", "top_share"))
+    assert lam[(16, 1.0)]["values"][0] > 0 and lam[(8, 1.0)]["values"][0] > 0
+    assert lam[(16, 2.0)]["values"][0] < 0
+    assert lam[(16, 2.0)]["top_share"] > 0.9
+    for a in (1.0, 2.0):
+        assert lam[(16, a)]["values"][0] <= lam[(8, a)]["values"][0] * (1 + 1e-6) + 1e-6
 
-    rows = amplitude_continuation(4, comm=MPI.COMM_WORLD)
-    assert [r["amplitude"] for r in rows] == list(CONTINUATION)
-    assert all(r["converged"] and r["newton"] <= 6 for r in rows), rows
-    # from the converged 1.5 solution, 1.55 starts far closer than 1.5 did from 1.25
-    by = {r["amplitude"]: r for r in rows}
-    assert by[1.55]["first"][0] < 0.5 * by[1.5]["first"][0]
+
+def test_the_amplitude_two_mms_case_converges_on_its_branch():
+    """From the exact state, the amplitude-2 step on 16³ hexahedra (ν = 0.48) converges
+    in a few Newton steps, to an error about twice that of amplitude 1 on the same mesh: the
+    manufactured branch, not the stable solution far from it (error about 100 times)."""
+    import functools
+
+    big = functools.partial(V.smooth_solution, amplitude=2.0)
+    two = V.spatial_level(16, "hexahedron", exact=big, guess="exact")
+    one = V.spatial_level(16, "hexahedron", guess="exact")
+    _report("amplitude 2 against 1, 16³", [one, two], ("newton", "u_L2", "T_L2"))
+    assert two["newton"] <= 6
+    assert two["u_L2"] < 3.0 * one["u_L2"] and two["T_L2"] < 3.0 * one["T_L2"]

@@ -27,9 +27,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from dolfinx import fem
 from mpi4py import MPI
-from petsc4py import PETSc
 
 from .. import analytic as A
 from .. import verification as V
@@ -595,11 +593,17 @@ def _quadrature_section(space, sizes):
     return qdiff, md
 
 
+#: The label of the amplitude-2 sensitivity case with Newton from the exact state.
+FROM_EXACT = "hexahedron, ν = 0.48, amplitude 2, from the exact state"
+
+
 def _sensitivity_cases():
+    """Label -> keywords of :func:`V.spatial_level`; ``extra``: sizes beyond the study's."""
     big = functools.partial(V.smooth_solution, amplitude=2.0)
     nu3 = replace(V.MMS_PARAMETERS, nu=0.3)
     return {"tetrahedron, ν = 0.3": dict(cell="tetrahedron", params=nu3),
             "hexahedron, ν = 0.48, amplitude 2": dict(cell="hexahedron", exact=big),
+            FROM_EXACT: dict(cell="hexahedron", exact=big, guess="exact", extra=(32,)),
             "hexahedron, ν = 0.3, amplitude 2": dict(cell="hexahedron", params=nu3, exact=big)}
 
 
@@ -623,9 +627,9 @@ def _sensitivity_section(sizes):
     sens, body = {}, []
     for label, kw in _sensitivity_cases().items():
         kw = dict(kw)
-        cell = kw.pop("cell")
+        cell, extra = kw.pop("cell"), kw.pop("extra", ())
         rows = []
-        for n in sizes[1:]:
+        for n in (*sizes[1:], *extra):
             try:
                 rows.append(V.spatial_level(n, cell, **kw))
             except RuntimeError as exc:
@@ -638,67 +642,130 @@ def _sensitivity_section(sizes):
     return sens, md
 
 
-#: Amplitudes of the continuation study: from the published case to twice it.
-CONTINUATION = (1.0, 1.25, 1.5, 1.55, 1.6, 1.75, 2.0)
+#: Cube sizes and amplitudes of the stability study of the manufactured state.
+STABILITY_SIZES = (4, 8, 16)
+STABILITY_AMPLITUDES = (1.0, 1.5, 2.0)
 
 
-def amplitude_continuation(n: int = 16, amplitudes=CONTINUATION, comm=MPI.COMM_WORLD):
-    """The ν = 0.48 MMS step on n³ hexahedra, solved for each amplitude in turn from the
-    solution of the one before (continuation in the data), until one fails.
+def _amplitude_problem(n: int, amplitude: float, solver=V.MMS_SOLVER):
+    return V.ManufacturedProblem(
+        V.unit_cube(n, "hexahedron", MPI.COMM_SELF),
+        functools.partial(V.smooth_solution, amplitude=amplitude), mode="spatial", dt=1.0,
+        solver=solver)
 
-    If Newton fails from the converged solution of a slightly smaller amplitude, the
-    discrete problem has no regular solution branch there (its Jacobian turns singular),
-    which no line search or load continuation can mend.
+
+def manufactured_stability(sizes=STABILITY_SIZES, amplitudes=STABILITY_AMPLITUDES) -> list:
+    """The lowest eigenvalues of the displacement Hessian (over the u mass matrix) at the
+    interpolated exact state of the ν = 0.48 MMS step on n³ hexahedra, t = 1 s, per
+    size and amplitude (:meth:`ManufacturedProblem.displacement_spectrum`; one rank).
 
     Returns
     -------
     list of dict
-        Per amplitude tried: ``amplitude``, ``converged``, ``newton``, ``shortened`` (steps
-        the domain guard halved), ``reason`` and ``first`` (the first three residual norms
-        of u).
+        ``n``, ``amplitude``, ``values`` (the three lowest λ, N/mm⁴), ``top_share``.
     """
-    mesh = V.unit_cube(n, "hexahedron", comm)
-    amp = fem.Constant(mesh, PETSc.ScalarType(amplitudes[0]))
-    prob = V.ManufacturedProblem(
-        mesh, lambda X, t, T0: V.smooth_solution(X, t, T0, amplitude=amp), mode="spatial",
-        dt=1.0, solver=replace(V.MMS_SOLVER, reuse=False, max_it=30))
     rows = []
-    try:
-        for k, a in enumerate(amplitudes):
-            amp.value = a
-            res = prob.step(1.0) if k == 0 else prob.solve_again(1.0)
-            rows.append(dict(amplitude=a, converged=res.converged, newton=res.iterations,
-                             shortened=res.shortened, reason=res.reason,
-                             first=[h["u"] for h in res.history[:3]]))
-            if not res.converged:
-                break
-    except RuntimeError as exc:  # the first step failed
-        rows.append(dict(amplitude=amplitudes[0], converged=False, newton=None,
-                         shortened=None, reason=str(exc).split(": ")[-1], first=[]))
-    finally:
-        prob.destroy()
+    for n in sizes:
+        for a in amplitudes:
+            prob = _amplitude_problem(n, a)
+            try:
+                prob.set_exact_state(1.0)
+                rows.append(dict(n=n, amplitude=a, **prob.displacement_spectrum(3)))
+            finally:
+                prob.destroy()
     return rows
 
 
-def _continuation_section(n: int = 16):
-    rows = amplitude_continuation(n)
-    body = [[r["amplitude"], "yes" if r["converged"] else f"no ({r['reason']})", r["newton"],
-             r["shortened"], ", ".join(f"{v:.3g}" for v in r["first"])] for r in rows]
-    last = rows[-1]
-    ok = [r["amplitude"] for r in rows if r["converged"]]
-    text = (f"### Continuation in the amplitude: ν = 0.48, {n}³ hexahedra\n\n"
-            "Each amplitude solved from the converged solution of the one before "
-            "(`amplitude_continuation` in skin_fenicsx/evidence/verify.py), with the "
-            "domain guard on (`solver.domain_fraction` 0.1).\n\n"
-            + table(["amplitude", "converged", "Newton", "steps halved by the guard",
-                     "first residuals of u"], body) + "\n\n")
-    if not last["converged"] and ok:
-        text += (f"Newton converges up to amplitude {max(ok):g} and fails from that "
-                 f"solution at {last['amplitude']:g}: the residual first falls, then the "
-                 "steps grow.  That points to a limit or bifurcation point of the discrete "
-                 "problem (a singular Jacobian) between the two amplitudes, which no control "
-                 "of Newton's step length can pass: the amplitude-2 row above is not a "
-                 "globalisation failure.\n")
+#: Starts of the amplitude-2 step in :func:`amplitude_branches`: label, Newton's initial
+#: iterate and line search.
+BRANCH_STARTS = (("previous state, basic line search (the MMS study)", "previous", "basic"),
+                 ("previous state, l2 line search", "previous", "l2"),
+                 ("exact state, basic line search", "exact", "basic"))
+
+
+def amplitude_branches(n: int = 16, amplitude: float = 2.0, starts=BRANCH_STARTS) -> list:
+    """The ν = 0.48 MMS step at ``amplitude`` on n³ hexahedra, with Newton started from
+    the previous (exact t = 0) state or from the interpolated exact state at t = 1 s, and
+    the lowest eigenvalue of the displacement Hessian where it stopped (one rank).
+
+    Returns
+    -------
+    list of dict
+        Per start: ``start``, ``converged``, ``newton``, ``reason``, the errors
+        ``u_L2``/``T_L2`` of the state it reached, ``lowest`` (λ there, N/mm⁴).
+    """
+    rows = []
+    for label, guess, search in starts:
+        solver = replace(V.MMS_SOLVER, reuse=False, max_it=60, linesearch=search)
+        prob = _amplitude_problem(n, amplitude, solver)
+        try:
+            if guess == "exact":
+                prob.set_exact_state(1.0)
+            res = prob.solve_again(1.0)
+            err = prob.errors()
+            lowest = prob.displacement_spectrum(1)["values"][0] \
+                if all(np.isfinite(list(err.values()))) else np.nan
+            rows.append(dict(start=label, converged=res.converged, newton=res.iterations,
+                             reason=res.reason, u_L2=err["u_L2"], T_L2=err["T_L2"],
+                             lowest=lowest))
+        finally:
+            prob.destroy()
+    return rows
+
+
+def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.0):
+    t0 = time.perf_counter()
+    spec = manufactured_stability(sizes)
+    branches = amplitude_branches(n, amplitude)
+    amps = sorted({r["amplitude"] for r in spec})
+    body = [[m] + [f"{r['values'][0]:.4g} ({r['top_share']:.0%})"
+                   for a in amps for r in spec if r["n"] == m and r["amplitude"] == a]
+            for m in sizes]
+    bbody = [[r["start"], "yes" if r["converged"] else f"no ({r['reason']})", r["newton"],
+              r["u_L2"], r["T_L2"], r["lowest"]] for r in branches]
+    text = (f"### Stability of the manufactured state: ν = 0.48, hexahedra "
+            f"({time.perf_counter() - t0:.0f} s)\n\n"
+            "Lowest eigenvalue λ (N/mm⁴) of K_uu x = λ M x at the interpolated exact state "
+            "at t = 1 s: K_uu the displacement block of the Jacobian (the Hessian of the "
+            "potential energy at fixed ϑ; the loads are dead), M the mass matrix of u, both "
+            "on the free dofs (`ManufacturedProblem.displacement_spectrum`, "
+            "`manufactured_stability` in skin_fenicsx/evidence/verify.py).  In brackets: "
+            "the share of that mode on the top face Z = 1 and the node plane below it.  "
+            "The meshes are nested, so by Rayleigh-Ritz λ can only fall as n grows (up to "
+            "quadrature); a negative λ on any mesh means that the exact state itself is an "
+            "unstable equilibrium, and that the Jacobian of every finer mesh is singular "
+            "somewhere on the path to it.\n\n"
+            + table(["n"] + [f"amplitude {a:g}" for a in amps], body) + "\n\n")
+    worst = [r for r in spec if r["amplitude"] == max(amps)]
+    if worst[-1]["values"][0] < 0:
+        seq = ", ".join(f"{r['values'][0]:.4g}" for r in worst)
+        text += (f"At amplitude {max(amps):g}, λ = {seq} on n = "
+                 + ", ".join(str(r["n"]) for r in worst) + f"; on {worst[-1]['n']}³ its mode "
+                 f"has {worst[-1]['top_share']:.0%} of its weight in the top cell layer and "
+                 "changes sign from node to node.  The instability is a wrinkling of the "
+                 "loaded surface, not of the material (the J-part of the energy stays convex "
+                 "for J < e^(1 + μ/λ) and these temperatures, so the energy is polyconvex): "
+                 "a mode confined to the traction face whose λ falls as the mesh carries "
+                 "shorter waves is what a traction boundary that has lost its complementing "
+                 "condition shows, as in Biot's surface instability.\n\n")
+    text += (f"The amplitude-{amplitude:g} step on {n}³, Newton started in three ways "
+             "(`amplitude_branches`; λ at the state reached):\n\n"
+             + table(["start", "converged", "Newton", "‖e_u‖ L2", "‖e_ϑ‖ L2 (K)",
+                      "lowest λ there"], bbody) + "\n\n")
+    exact = next((r for r in branches if r["start"].startswith("exact")), None)
+    other = [r for r in branches if r["converged"] and exact is not None
+             and exact["converged"] and r["u_L2"] > 10 * exact["u_L2"]]
+    if other and exact["lowest"] < 0 < other[0]["lowest"]:
+        text += (f"The discrete problem has (at least) two solutions: the manufactured one, "
+                 f"unstable (λ = {exact['lowest']:.4g}), reached from the exact state in "
+                 f"{exact['newton']} Newton steps, and a stable one (λ = "
+                 f"{other[0]['lowest']:.4g}) {other[0]['u_L2'] / exact['u_L2']:.0f} times "
+                 f"farther from the exact u, reached from the {other[0]['start']}.  From the "
+                 "previous state, a line search lowers the residual along Newton's direction "
+                 "and is not drawn to an unstable equilibrium; a start on the manufactured "
+                 "branch is the sound one for a rate study whose solution is unstable, so "
+                 "the rates at this amplitude are measured from the exact state (the "
+                 "sensitivity row \"from the exact state\").\n")
     return text
 
 
@@ -717,15 +784,16 @@ def _notes(tet_rows, sens, qdiff):
     r48 = _rates([r["h"] for r in tet_rows], [r["u_L2"] for r in tet_rows])[-1]
     r30 = _u_rates(sens["tetrahedron, ν = 0.3"])
     a48 = _u_rates(sens["hexahedron, ν = 0.48, amplitude 2"])
+    a48x = _u_rates(sens[FROM_EXACT])
     a30 = _u_rates(sens["hexahedron, ν = 0.3, amplitude 2"])
     return (f"**Notes.**  Quadrature degree 4 changes the errors of the two finest meshes by "
             f"at most {qdiff:.1e} (relative): degree 2 keeps the rates.  With the skin's "
             f"ν = 0.48 the last tetrahedral L2 rate of u is {r48:.3f}; at ν = 0.3 the same "
             f"study gives {r30}: the difference is the mild volumetric locking of P1 at "
             f"λ/μ = 24.  At twice the amplitude (RMS ‖Grad u‖ ≈ 0.44, J up to 1.3): ν = 0.48 "
-            f"gives {a48}, ν = 0.3 gives {a30}.  Large volume changes of the nearly "
-            "incompressible layers are at the limit of P1/Q1 displacement elements on "
-            "meshes of this size.\n")
+            f"gives {a48} with Newton from the previous state and {a48x} from the exact "
+            f"state; ν = 0.3 gives {a30}.  The stability study below shows why the start "
+            "matters at ν = 0.48 and amplitude 2.\n")
 
 
 def _terms_section():
@@ -770,7 +838,7 @@ def rung_mms(plan: Plan) -> Rung:
     if plan.studies:
         qdiff, text = _quadrature_section(space, plan.mms_sizes)
         sens, text2 = _sensitivity_section(plan.mms_sizes)
-        md += [text, text2, _notes(space["tetrahedron"], sens, qdiff), _continuation_section(),
+        md += [text, text2, _notes(space["tetrahedron"], sens, qdiff), _stability_section(),
                _terms_section()]
     trows, text = _time_section(plan.time_n, plan.time_steps)
     md.append(text)
