@@ -390,6 +390,11 @@ MG_CROSSOVER_DOFS = 50000
 #: (docs/heat_stacks.md).  Below this size the saving is under a second a run, and the
 #: answer does not depend on a Krylov tolerance.
 HEAT_AMG_CROSSOVER_DOFS = 10000
+#: Heat-only scenes take `solver.ksp_rtol` = this share of `solver.rtol` unless it is
+#: given.  Their problem is linear in ϑ, so Newton converges in one step when the linear
+#: solve (GMRES on AMG, or on kept LU factors after the step changed) meets its
+#: tolerance; at the general 1e-6 most steps took two (docs/heat_stacks.md).
+HEAT_KSP_SHARE = 0.01
 
 _MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
 
@@ -424,7 +429,10 @@ class SolverSpec:
                                         "point keeps J above this fraction of the current "
                                         "iterate's smallest J (so J > 0 always); 0: no check")
     ksp_rtol: float = param(1e-6, check=POSITIVE,
-                            help="Krylov stacks: relative tolerance of the true residual")
+                            help="Krylov stacks: relative tolerance of the true residual "
+                                 f"({HEAT_KSP_SHARE:g} × solver.rtol when not given in "
+                                 "heat-only scenes: their problem is linear, and one "
+                                 "Newton step then suffices)")
     monitor: bool = param(False, help="print the Newton and linear iterations")
     reuse: bool = param(True, help="keep LU factors / AMG set-up across Newton iterations "
                                    "and steps")
@@ -890,7 +898,8 @@ def _solver_stack(c: SimpleNamespace):
     temperature on, volumetric standard, mumps_blr 0, no lag_jacobian) and for heat-only
     scenes with error control in ϑ above `HEAT_AMG_CROSSOVER_DOFS` (with AMG), mumps
     otherwise; `solver.blocks: auto` becomes mg for coupled box-grid scenes above
-    `MG_CROSSOVER_DOFS`, amg for those heat-only ones, direct otherwise."""
+    `MG_CROSSOVER_DOFS`, amg for those heat-only ones, direct otherwise.  Heat-only
+    scenes take `solver.ksp_rtol` = `HEAT_KSP_SHARE` × `solver.rtol` unless it is given."""
     s, p = c.solver, c.physics
     plain = s.mumps_blr == 0 and not s.lag_jacobian
     big_heat = p.temperature and not p.mechanics and c.time.tol_T is not None \
@@ -903,6 +912,8 @@ def _solver_stack(c: SimpleNamespace):
         s.blocks = "mg" if s.linear == "fieldsplit" and _lattice_mesh(c) and big \
             and p.mechanics and c.mesh.degree == 1 else \
             "amg" if s.linear == "fieldsplit" and big_heat else "direct"
+    if p.temperature and not p.mechanics and "ksp_rtol" not in (c.raw.get("solver") or {}):
+        s.ksp_rtol = min(s.ksp_rtol, HEAT_KSP_SHARE * s.rtol)
 
 
 def _lattice_mesh(c: SimpleNamespace) -> bool:

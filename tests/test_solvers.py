@@ -43,12 +43,13 @@ def _solve(cfg):
     problem = build_problem(cfg, MPI.COMM_WORLD)
     newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
                           problem.field_blocks(), cfg.solver)
-    totals = dict(newton=0, setups=0, linear=0)
+    totals = dict(newton=0, setups=0, linear=0, solves=0)
 
     real_solve = newton.solve
 
     def solve():
         res = real_solve()
+        totals["solves"] += 1
         totals["newton"] += res.iterations
         totals["setups"] += res.pc_setups
         totals["linear"] += res.linear_iterations
@@ -230,6 +231,37 @@ def test_auto_picks_amg_for_large_error_controlled_heat_only_scenes():
         assert given.solver.linear == "mumps"
     fixed = dict(small, mesh=dict(small["mesh"], refine=3), time={"dt_max": 0.5})
     assert config_from_dict(fixed, source="x.yaml").solver.linear == "mumps"
+
+
+#: A heat-only scene of 10,469 dofs that `linear: auto` puts on GMRES/AMG (error control).
+_HEAT_AMG = {"mesh": {"patch_cells": 2, "outer_cells": 7, "outer_progression": 1.3,
+                      "refine": 1},
+             "physics": {"mechanics": False},
+             "time": {"scheme": "bdf2", "tol_T": 0.02, "dt_initial": 0.05, "t_end": 0.2},
+             "layers": [{"name": n, "cells": c} for n, c in
+                        zip(("stratum_corneum", "viable_epidermis", "dermis",
+                             "subcutaneous_fat"), (1, 2, 5, 6))]}
+
+
+def test_heat_only_krylov_scenes_take_one_newton_step_per_solve():
+    """The heat problem is linear: its GMRES tolerance (on AMG here) becomes
+    HEAT_KSP_SHARE × solver.rtol unless given, and each Newton solve takes one step; the
+    general 1e-6, given, takes more, and coupled scenes keep the general value."""
+    from skin_fenicsx.config import HEAT_KSP_SHARE
+
+    cfg = config_from_dict(_HEAT_AMG, source="x.yaml")
+    assert (cfg.solver.linear, cfg.solver.blocks) == ("fieldsplit", "amg")
+    assert cfg.solver.ksp_rtol == pytest.approx(HEAT_KSP_SHARE * cfg.solver.rtol)
+    on_lu = config_from_dict(dict(_HEAT_AMG, solver={"linear": "mumps"}), source="x.yaml")
+    assert on_lu.solver.ksp_rtol == pytest.approx(HEAT_KSP_SHARE * on_lu.solver.rtol)
+    loose = config_from_dict(dict(_HEAT_AMG, solver={"ksp_rtol": 1e-6}), source="x.yaml")
+    assert loose.solver.ksp_rtol == 1e-6
+    coupled = config_from_dict(dict(_HEAT_AMG, physics={}), source="x.yaml")
+    assert coupled.solver.linear == "fieldsplit" and coupled.solver.ksp_rtol == 1e-6
+    *_, tight = _solve(cfg)
+    *_, slack = _solve(loose)
+    assert tight["solves"] >= 2 and tight["newton"] == tight["solves"], tight
+    assert slack["newton"] > slack["solves"], slack
 
 
 @pytest.mark.serial
