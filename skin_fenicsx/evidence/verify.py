@@ -691,7 +691,8 @@ def amplitude_branches(n: int = 16, amplitude: float = 2.0, starts=BRANCH_STARTS
     Returns
     -------
     list of dict
-        Per start: ``start``, ``converged``, ``newton``, ``reason``, the errors
+        Per start: ``start`` (its label), ``guess``, ``search``, ``converged``,
+        ``newton``, ``reason``, the errors
         ``u_L2``/``T_L2`` of the state it reached, ``lowest`` (λ there, N/mm⁴).
     """
     rows = []
@@ -705,7 +706,8 @@ def amplitude_branches(n: int = 16, amplitude: float = 2.0, starts=BRANCH_STARTS
             err = prob.errors()
             lowest = prob.displacement_spectrum(1)["values"][0] \
                 if all(np.isfinite(list(err.values()))) else np.nan
-            rows.append(dict(start=label, converged=res.converged, newton=res.iterations,
+            rows.append(dict(start=label, guess=guess, search=search,
+                             converged=res.converged, newton=res.iterations,
                              reason=res.reason, u_L2=err["u_L2"], T_L2=err["T_L2"],
                              lowest=lowest))
         finally:
@@ -747,12 +749,20 @@ def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.
                  "for J < e^(1 + μ/λ) and these temperatures, so the energy is polyconvex): "
                  "a mode confined to the traction face whose λ falls as the mesh carries "
                  "shorter waves is what a traction boundary that has lost its complementing "
-                 "condition shows, as in Biot's surface instability.\n\n")
+                 "condition shows, as in Biot's surface instability.")
+        second = [r for r in spec if r["n"] == worst[1]["n"]] if len(worst) > 1 else []
+        if second and 0 < second[-1]["values"][0] < 0.1 * second[0]["values"][0]:
+            text += (f"  On {second[-1]['n']}³ the amplitude-{max(amps):g} λ is "
+                     f"{second[-1]['values'][0] / second[0]['values'][0]:.0%} of its "
+                     f"amplitude-{min(amps):g} value: a nearly singular Jacobian, which "
+                     "amplifies that mesh's discretisation error (the low rate into "
+                     f"n = {second[-1]['n']} of the sensitivity rows).")
+        text += "\n\n"
     text += (f"The amplitude-{amplitude:g} step on {n}³, Newton started in three ways "
              "(`amplitude_branches`; λ at the state reached):\n\n"
              + table(["start", "converged", "Newton", "‖e_u‖ L2", "‖e_ϑ‖ L2 (K)",
                       "lowest λ there"], bbody) + "\n\n")
-    exact = next((r for r in branches if r["start"].startswith("exact")), None)
+    exact = next((r for r in branches if r["guess"] == "exact"), None)
     other = [r for r in branches if r["converged"] and exact is not None
              and exact["converged"] and r["u_L2"] > 10 * exact["u_L2"]]
     if other and exact["lowest"] < 0 < other[0]["lowest"]:
@@ -760,12 +770,13 @@ def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.
                  f"unstable (λ = {exact['lowest']:.4g}), reached from the exact state in "
                  f"{exact['newton']} Newton steps, and a stable one (λ = "
                  f"{other[0]['lowest']:.4g}) {other[0]['u_L2'] / exact['u_L2']:.0f} times "
-                 f"farther from the exact u, reached from the {other[0]['start']}.  From the "
-                 "previous state, a line search lowers the residual along Newton's direction "
-                 "and is not drawn to an unstable equilibrium; a start on the manufactured "
-                 "branch is the sound one for a rate study whose solution is unstable, so "
-                 "the rates at this amplitude are measured from the exact state (the "
-                 "sensitivity row \"from the exact state\").\n")
+                 "farther from the exact u, reached from the previous state with the "
+                 f"{other[0]['search']} line search.  A line search asks only for a lower "
+                 "residual, which does not single out the manufactured solution among the "
+                 "solutions; a start on the manufactured branch is the sound one for a rate "
+                 "study whose solution is unstable, so the rates at this amplitude are "
+                 "measured from the exact state (the sensitivity rows \"from the exact "
+                 "state\").\n")
     return text
 
 
