@@ -743,8 +743,8 @@ def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.
         seq = ", ".join(f"{r['values'][0]:.4g}" for r in worst)
         text += (f"At amplitude {max(amps):g}, λ = {seq} on n = "
                  + ", ".join(str(r["n"]) for r in worst) + f"; on {worst[-1]['n']}³ its mode "
-                 f"has {worst[-1]['top_share']:.0%} of its weight in the top cell layer and "
-                 "changes sign from node to node.  The instability is a wrinkling of the "
+                 f"has {worst[-1]['top_share']:.0%} of its weight in the top cell layer.  "
+                 "The instability is a wrinkling of the "
                  "loaded surface, not of the material (the J-part of the energy stays convex "
                  "for J < e^(1 + μ/λ) and these temperatures, so the energy is polyconvex): "
                  "a mode confined to the traction face whose λ falls as the mesh carries "
