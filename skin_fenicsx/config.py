@@ -385,7 +385,7 @@ class Sensitivity:
 MG_CROSSOVER_DOFS = 50000
 #: `solver.linear: auto` for heat-only scenes with error control (`time.tol_T`): MUMPS up to
 #: this many estimated dofs, GMRES on hypre AMG (fieldsplit, `solver.blocks: amg`) above.
-#: With error control AMG took 0.78 / 0.63 / 0.49 of MUMPS's time at 1,500 / 10,469 / 78,033
+#: With error control AMG took 0.77 / 0.61 / 0.44 of MUMPS's time at 1,500 / 10,469 / 78,033
 #: dofs; at a fixed step MUMPS's kept factors were faster at every size up to 602,000 dofs
 #: (docs/heat_stacks.md).  Below this size the saving is under a second a run, and the
 #: answer does not depend on a Krylov tolerance.
@@ -393,7 +393,9 @@ HEAT_AMG_CROSSOVER_DOFS = 10000
 #: Heat-only scenes take `solver.ksp_rtol` = this share of `solver.rtol` unless it is
 #: given.  Their problem is linear in ϑ, so Newton converges in one step when the linear
 #: solve (GMRES on AMG, or on kept LU factors after the step changed) meets its
-#: tolerance; at the general 1e-6 most steps took two (docs/heat_stacks.md).
+#: tolerance; at the general 1e-6 most steps took two.  On 78,033 dofs, 2 ranks, the
+#: share made BDF2 at tol_T 0.02 K 1.7 times faster on AMG and 1.5 times on MUMPS
+#: (docs/heat_stacks.md before and after it).
 HEAT_KSP_SHARE = 0.01
 
 _MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
