@@ -393,9 +393,9 @@ HEAT_AMG_CROSSOVER_DOFS = 10000
 #: Heat-only scenes take `solver.ksp_rtol` = this share of `solver.rtol` unless it is
 #: given.  Their problem is linear in ϑ, so Newton converges in one step when the linear
 #: solve (GMRES on AMG, or on kept LU factors after the step changed) meets its
-#: tolerance; at the general 1e-6 most steps took two.  On 78,033 dofs, 2 ranks, the
-#: share made BDF2 at tol_T 0.02 K 1.7 times faster on AMG and 1.5 times on MUMPS
-#: (docs/heat_stacks.md before and after it).
+#: tolerance; at the general 1e-6 most steps took two.  GMRES on AMG, 78,033 dofs,
+#: 2 ranks, one back-to-back pair of runs of 5 s: 18.5 s against 27.0 s at a fixed step,
+#: 65.9 s against 77.9 s with BDF2 at tol_T 0.02 K (Newton iterations 10 / 20, 106 / 212).
 HEAT_KSP_SHARE = 0.01
 
 _MUMPS_ORDERINGS = ("auto", "amd", "scotch", "pord", "metis", "ptscotch", "parmetis")
