@@ -211,17 +211,21 @@ def test_auto_picks_the_block_stack_for_coupled_scenes():
         == "mumps"
 
 
+#: The demo mesh G1 (level 0: 1,500 dofs), heat only.
+_HEAT_SCENE = {"mesh": {"patch_cells": 2, "outer_cells": 7, "outer_progression": 1.3},
+               "physics": {"mechanics": False},
+               "layers": [{"name": n, "cells": c} for n, c in
+                          zip(("stratum_corneum", "viable_epidermis", "dermis",
+                               "subcutaneous_fat"), (1, 2, 5, 6))]}
+
+
 def test_auto_picks_amg_for_large_error_controlled_heat_only_scenes():
     """Heat only with error control in ϑ: MUMPS up to HEAT_AMG_CROSSOVER_DOFS estimated
     dofs, GMRES on AMG above; at a fixed step MUMPS at any size (docs/heat_stacks.md); a
     stack that is given is kept."""
     from skin_fenicsx.config import HEAT_AMG_CROSSOVER_DOFS, _estimated_dofs
 
-    small = {"mesh": {"patch_cells": 2, "outer_cells": 7, "outer_progression": 1.3},
-             "physics": {"mechanics": False}, "time": {"scheme": "bdf2", "tol_T": 0.02},
-             "layers": [{"name": n, "cells": c} for n, c in
-                        zip(("stratum_corneum", "viable_epidermis", "dermis",
-                             "subcutaneous_fat"), (1, 2, 5, 6))]}
+    small = dict(_HEAT_SCENE, time={"scheme": "bdf2", "tol_T": 0.02})
     for k, want in ((0, ("mumps", "direct")), (1, ("fieldsplit", "amg"))):
         tree = dict(small, mesh=dict(small["mesh"], refine=k))
         cfg = config_from_dict(tree, source="x.yaml")
@@ -233,14 +237,9 @@ def test_auto_picks_amg_for_large_error_controlled_heat_only_scenes():
     assert config_from_dict(fixed, source="x.yaml").solver.linear == "mumps"
 
 
-#: A heat-only scene of 10,469 dofs that `linear: auto` puts on GMRES/AMG (error control).
-_HEAT_AMG = {"mesh": {"patch_cells": 2, "outer_cells": 7, "outer_progression": 1.3,
-                      "refine": 1},
-             "physics": {"mechanics": False},
-             "time": {"scheme": "bdf2", "tol_T": 0.02, "dt_initial": 0.05, "t_end": 0.2},
-             "layers": [{"name": n, "cells": c} for n, c in
-                        zip(("stratum_corneum", "viable_epidermis", "dermis",
-                             "subcutaneous_fat"), (1, 2, 5, 6))]}
+#: Level 1 of it: 10,469 dofs, which `linear: auto` puts on GMRES/AMG (error control).
+_HEAT_AMG = dict(_HEAT_SCENE, mesh=dict(_HEAT_SCENE["mesh"], refine=1),
+                 time={"scheme": "bdf2", "tol_T": 0.02, "dt_initial": 0.05, "t_end": 0.2})
 
 
 def test_heat_only_krylov_scenes_take_one_newton_step_per_solve():

@@ -738,19 +738,19 @@ def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.
             "unstable equilibrium, and that the Jacobian of every finer mesh is singular "
             "somewhere on the path to it.\n\n"
             + table(["n"] + [f"amplitude {a:g}" for a in amps], body) + "\n\n")
-    worst = [r for r in spec if r["amplitude"] == max(amps)]
-    if worst[-1]["values"][0] < 0:
-        seq = ", ".join(f"{r['values'][0]:.4g}" for r in worst)
+    at_max = [r for r in spec if r["amplitude"] == max(amps)]  # ascending n
+    if at_max[-1]["values"][0] < 0:
+        seq = ", ".join(f"{r['values'][0]:.4g}" for r in at_max)
         text += (f"At amplitude {max(amps):g}, λ = {seq} on n = "
-                 + ", ".join(str(r["n"]) for r in worst) + f"; on {worst[-1]['n']}³ its mode "
-                 f"has {worst[-1]['top_share']:.0%} of its weight in the top cell layer.  "
+                 + ", ".join(str(r["n"]) for r in at_max) + f"; on {at_max[-1]['n']}³ its mode "
+                 f"has {at_max[-1]['top_share']:.0%} of its weight in the top cell layer.  "
                  "The instability is a wrinkling of the "
                  "loaded surface, not of the material (the J-part of the energy stays convex "
                  "for J < e^(1 + μ/λ) and these temperatures, so the energy is polyconvex): "
                  "a mode confined to the traction face whose λ falls as the mesh carries "
                  "shorter waves is what a traction boundary that has lost its complementing "
                  "condition shows, as in Biot's surface instability.")
-        second = [r for r in spec if r["n"] == worst[1]["n"]] if len(worst) > 1 else []
+        second = [r for r in spec if r["n"] == at_max[1]["n"]] if len(at_max) > 1 else []
         if second and 0 < second[-1]["values"][0] < 0.1 * second[0]["values"][0]:
             text += (f"  On {second[-1]['n']}³ the amplitude-{max(amps):g} λ is "
                      f"{second[-1]['values'][0] / second[0]['values'][0]:.0%} of its "
