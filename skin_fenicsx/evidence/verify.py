@@ -715,19 +715,14 @@ def amplitude_branches(n: int = 16, amplitude: float = 2.0, starts=BRANCH_STARTS
     return rows
 
 
-def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.0):
-    t0 = time.perf_counter()
-    spec = manufactured_stability(sizes)
-    branches = amplitude_branches(n, amplitude)
+def _spectrum_text(spec) -> str:
+    """The table and reading of :func:`manufactured_stability`'s rows."""
+    sizes = sorted({r["n"] for r in spec})
     amps = sorted({r["amplitude"] for r in spec})
     body = [[m] + [f"{r['values'][0]:.4g} ({r['top_share']:.0%})"
                    for a in amps for r in spec if r["n"] == m and r["amplitude"] == a]
             for m in sizes]
-    bbody = [[r["start"], "yes" if r["converged"] else f"no ({r['reason']})", r["newton"],
-              r["u_L2"], r["T_L2"], r["lowest"]] for r in branches]
-    text = (f"### Stability of the manufactured state: ν = 0.48, hexahedra "
-            f"({time.perf_counter() - t0:.0f} s)\n\n"
-            "Lowest eigenvalue λ (N/mm⁴) of K_uu x = λ M x at the interpolated exact state "
+    text = ("Lowest eigenvalue λ (N/mm⁴) of K_uu x = λ M x at the interpolated exact state "
             "at t = 1 s: K_uu the displacement block of the Jacobian (the Hessian of the "
             "potential energy at fixed ϑ; the loads are dead), M the mass matrix of u, both "
             "on the free dofs (`ManufacturedProblem.displacement_spectrum`, "
@@ -739,29 +734,36 @@ def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.
             "somewhere on the path to it.\n\n"
             + table(["n"] + [f"amplitude {a:g}" for a in amps], body) + "\n\n")
     at_max = [r for r in spec if r["amplitude"] == max(amps)]  # ascending n
-    if at_max[-1]["values"][0] < 0:
-        seq = ", ".join(f"{r['values'][0]:.4g}" for r in at_max)
-        text += (f"At amplitude {max(amps):g}, λ = {seq} on n = "
-                 + ", ".join(str(r["n"]) for r in at_max) + f"; on {at_max[-1]['n']}³ its mode "
-                 f"has {at_max[-1]['top_share']:.0%} of its weight in the top cell layer.  "
-                 "The instability is a wrinkling of the "
-                 "loaded surface, not of the material (the J-part of the energy stays convex "
-                 "for J < e^(1 + μ/λ) and these temperatures, so the energy is polyconvex): "
-                 "a mode confined to the traction face whose λ falls as the mesh carries "
-                 "shorter waves is what a traction boundary that has lost its complementing "
-                 "condition shows, as in Biot's surface instability.")
-        second = [r for r in spec if r["n"] == at_max[1]["n"]] if len(at_max) > 1 else []
-        if second and 0 < second[-1]["values"][0] < 0.1 * second[0]["values"][0]:
-            text += (f"  On {second[-1]['n']}³ the amplitude-{max(amps):g} λ is "
-                     f"{second[-1]['values'][0] / second[0]['values'][0]:.0%} of its "
-                     f"amplitude-{min(amps):g} value: a nearly singular Jacobian, which "
-                     "amplifies that mesh's discretisation error (the low rate into "
-                     f"n = {second[-1]['n']} of the sensitivity rows).")
-        text += "\n\n"
-    text += (f"The amplitude-{amplitude:g} step on {n}³, Newton started in three ways "
-             "(`amplitude_branches`; λ at the state reached):\n\n"
-             + table(["start", "converged", "Newton", "‖e_u‖ L2", "‖e_ϑ‖ L2 (K)",
-                      "lowest λ there"], bbody) + "\n\n")
+    if at_max[-1]["values"][0] >= 0:
+        return text
+    seq = ", ".join(f"{r['values'][0]:.4g}" for r in at_max)
+    text += (f"At amplitude {max(amps):g}, λ = {seq} on n = "
+             + ", ".join(str(r["n"]) for r in at_max) + f"; on {at_max[-1]['n']}³ its mode "
+             f"has {at_max[-1]['top_share']:.0%} of its weight in the top cell layer.  "
+             "The instability is a wrinkling of the "
+             "loaded surface, not of the material (the J-part of the energy stays convex "
+             "for J < e^(1 + μ/λ) and these temperatures, so the energy is polyconvex): "
+             "a mode confined to the traction face whose λ falls as the mesh carries "
+             "shorter waves is what a traction boundary that has lost its complementing "
+             "condition shows, as in Biot's surface instability.")
+    second = [r for r in spec if r["n"] == at_max[1]["n"]] if len(at_max) > 1 else []
+    if second and 0 < second[-1]["values"][0] < 0.1 * second[0]["values"][0]:
+        text += (f"  On {second[-1]['n']}³ the amplitude-{max(amps):g} λ is "
+                 f"{second[-1]['values'][0] / second[0]['values'][0]:.0%} of its "
+                 f"amplitude-{min(amps):g} value: a nearly singular Jacobian, which "
+                 "amplifies that mesh's discretisation error (the low rate into "
+                 f"n = {second[-1]['n']} of the sensitivity rows).")
+    return text + "\n\n"
+
+
+def _branches_text(branches, n: int, amplitude: float) -> str:
+    """The table and reading of :func:`amplitude_branches`'s rows."""
+    bbody = [[r["start"], "yes" if r["converged"] else f"no ({r['reason']})", r["newton"],
+              r["u_L2"], r["T_L2"], r["lowest"]] for r in branches]
+    text = (f"The amplitude-{amplitude:g} step on {n}³, Newton started in three ways "
+            "(`amplitude_branches`; λ at the state reached):\n\n"
+            + table(["start", "converged", "Newton", "‖e_u‖ L2", "‖e_ϑ‖ L2 (K)",
+                     "lowest λ there"], bbody) + "\n\n")
     exact = next((r for r in branches if r["guess"] == "exact"), None)
     other = [r for r in branches if r["converged"] and exact is not None
              and exact["converged"] and r["u_L2"] > 10 * exact["u_L2"]]
@@ -778,6 +780,15 @@ def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.
                  "measured from the exact state (the sensitivity rows \"from the exact "
                  "state\").\n")
     return text
+
+
+def _stability_section(sizes=STABILITY_SIZES, n: int = 16, amplitude: float = 2.0):
+    t0 = time.perf_counter()
+    spec = manufactured_stability(sizes)
+    branches = amplitude_branches(n, amplitude)
+    return (f"### Stability of the manufactured state: ν = 0.48, hexahedra "
+            f"({time.perf_counter() - t0:.0f} s)\n\n"
+            + _spectrum_text(spec) + _branches_text(branches, n, amplitude))
 
 
 def _u_rates(rows):
