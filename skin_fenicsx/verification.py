@@ -474,7 +474,7 @@ class ManufacturedProblem:
         keep = ~np.isin(self.map_u, fixed)
         free = np.asarray(self.map_u)[keep]
         bs = self.V_u.dofmap.index_map_bs  # map_u runs over the collapsed dofs, node-major
-        z = np.repeat(self.V_u.tabulate_dof_coordinates()[:, 2], bs)[:len(keep)][keep]
+        z = np.repeat(self.V_u.tabulate_dof_coordinates()[:, 2], bs)[keep]
         K = csr(self.newton.J_form)[free][:, free]
         K = (0.5 * (K + K.T)).tocsc()
         M = csr(mass)[free][:, free].tocsc()
