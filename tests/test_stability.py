@@ -566,7 +566,7 @@ def test_the_accurate_rigid_conductor_mesh_keeps_the_shock_within_a_tenth_of_a_k
     within 0.1 K of 37 °C, where the consistent capacity on the same mesh undershoots by
     more (the coldest node is at the first step)."""
     cell = "hexahedron, accurate rigid-conductor mesh"
-    own = yaml.safe_load(ST.SHOCK_CONFIG_MESHES[cell].read_text())
+    own = yaml.safe_load(ST.SHOCK_CONFIG_MESHES[cell][0].read_text())
     data = ST.shock_scene("lumped", 0.05, cell, t_end=0.1)
     cfg = config_from_dict(data)
     assert cfg.mesh.refine == own["mesh"]["refine"] and not cfg.physics.mechanics
@@ -677,6 +677,28 @@ def test_probe_distance_interpolates_the_reference():
     assert d["ref_peak_K"] == 2.0 and d["t_compared"] == 2.0
     assert ST.probe_distance(dict(rows=[[0.0, 0.0]]), ref) is None
     assert ST.punch_force_error(1.5, 1.0) == pytest.approx(0.5)
+
+
+def test_the_locking_reference_error_is_the_distance_of_the_finest_check_run():
+    """reference_spread: per ν, the relative distance of the finest check run from the
+    reference force; runs that are not checks do not count, and no checks give none."""
+    def row(nu, vol, k, force):
+        return dict(cell="hexahedron", nu=nu, volumetric=vol, k=k, force=force)
+
+    lock = dict(reference=dict(cell="hexahedron", volumetric="mixed", k=6,
+                               force={"0.3": 1.0, "0.4999": 2.0},
+                               checks=[["hexahedron", "fbar", 8], ["hexahedron", "fbar", 10]]),
+                rows=[row(0.3, "fbar", 8, 1.2), row(0.3, "fbar", 10, 1.1),
+                      row(0.3, "mixed", 12, 5.0),  # finer, but not a check run
+                      row(0.4999, "fbar", 8, 2.5), row(0.4999, "fbar", 10, 1.9)])
+    spread = ST.reference_spread(lock)
+    assert set(spread) == {"0.3", "0.4999"}
+    assert spread["0.3"][0] == pytest.approx(0.1) and spread["0.3"][1] == ("hexahedron", "fbar", 10)
+    assert spread["0.4999"][0] == pytest.approx(-0.05)
+    lock["reference"]["checks"] = []
+    assert ST.reference_spread(lock) == {}
+    del lock["reference"]["checks"]  # results written before the check runs existed
+    assert ST.reference_spread(lock) == {}
 
 
 def test_the_report_renders_every_row_of_its_results():

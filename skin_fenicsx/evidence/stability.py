@@ -10,8 +10,9 @@ The evidence behind ``docs/stability.md`` (rendered by
   stopped, cutbacks, min J, the ϑ extremes against the data bounds widened by the
   heating allowance (:func:`temperature_bounds`, :class:`Monitor`, :func:`violation`),
   and the distance of the probe curves from a run with Δt/4 (:func:`probe_distance`).
-* ``locking``: the punch force (:func:`punch_force`) of standard and F-bar elements at
-  mesh levels k against a fine F-bar reference (:func:`punch_force_error`).
+* ``locking``: the punch force (:func:`punch_force`) of the standard, F-bar and mixed
+  formulations at mesh levels k against a fine mixed reference (:func:`punch_force_error`),
+  whose own error is its distance from fine runs of F-bar (:func:`reference_spread`).
 * ``shock``: the undershoot of the 90 °C shock below 37 °C on hexahedra and on
   extruded and Kuhn tetrahedra, with consistent and lumped capacity and with every heat
   term by the vertex rule, and the sign structure of its Newton matrix
@@ -52,7 +53,8 @@ __all__ = ["Case", "CASES", "Plan", "FULL", "QUICK", "SECTIONS", "base_scene", "
            "violation", "temperature_summary", "probe_distance", "punch_force_error",
            "coupling_number", "Monitor", "run_observed", "run_case", "run_cases", "punch_scene",
            "punch_force",
-           "run_locking", "SHOCK_MESHES", "SHOCK_SCHEMES", "shock_scene", "mmatrix_check",
+           "run_locking", "reference_spread", "SHOCK_MESHES", "SHOCK_SCHEMES", "shock_scene",
+           "mmatrix_check",
            "run_shock", "LoadSampler",
            "run_sections", "check_request", "command_line", "LOCK_NU", "SHOCK_DT"]
 
@@ -263,6 +265,16 @@ def reference_scene(data: dict, factor: int = 4) -> dict:
 
 LOCK_NU = (0.3, 0.49, 0.4999)
 SHOCK_DT = (0.05, 0.5, 2.5)
+#: A mesh of its own config instead of the demo block's (its mesh section, changed by
+#: the given keys, and the cells of its layers; heat only, on GMRES/AMG):
+#: label -> (config file, mesh keys).
+_ACCURATE = ROOT / "configs" / "accurate"
+SHOCK_CONFIG_MESHES = {
+    "hexahedron, paper mesh": (ROOT / "configs" / "rigid_conductor.yaml", {}),
+    "hexahedron, accurate rigid-conductor mesh": (_ACCURATE / "rigid_conductor.yaml", {}),
+    "hexahedron, accurate full mesh": (_ACCURATE / "full.yaml", {}),
+    "tetrahedron, accurate full mesh": (_ACCURATE / "full.yaml",
+                                        {"cell_type": "tetrahedron", "tetrahedra": "extruded"})}
 
 
 @dataclass(frozen=True)
@@ -276,8 +288,11 @@ class Plan:
     cases: tuple[str, ...] = tuple(c.key for c in CASES)
     #: locking study: mesh levels k per cell type, reference (cell, volumetric, k)
     lock_levels: dict = field(default_factory=lambda: {"hexahedron": (1, 2, 4),
-                                                       "tetrahedron": (1, 2, 3)})
-    lock_reference: tuple = ("hexahedron", "fbar", 8)
+                                                       "tetrahedron": (1, 2, 3, 4)})
+    lock_reference: tuple = ("hexahedron", "mixed", 6)
+    #: locking study: fine runs of another formulation (cell, volumetric, k) whose
+    #: distance from the reference is its error estimate (:func:`reference_spread`)
+    lock_checks: tuple = (("hexahedron", "fbar", 8), ("hexahedron", "fbar", 10))
     #: each case also run with Δt/4 for its probe error (``--no-reference``: not)
     references: bool = True
     #: locking study: the formulations compared
@@ -305,14 +320,14 @@ class Plan:
 
 
 #: the report's plan
-FULL = Plan(shock_config_meshes=("hexahedron, paper mesh",
-                                 "hexahedron, accurate rigid-conductor mesh"))
+FULL = Plan(shock_config_meshes=tuple(SHOCK_CONFIG_MESHES))
 #: the plumbing check of ``--quick`` (well under a minute): coarse mesh, stages of
 #: 2.5 s, one fast case, locking levels 1-2 (hexahedra) and 1 (tetrahedra) against
 #: level 2, the shock in one step of Δt = 2.5 s
 QUICK = Plan(coarse=True, time_scale=0.1, cases=("shock-dt2.5-lumped",),
              lock_levels={"hexahedron": (1, 2), "tetrahedron": (1,)},
-             lock_reference=("hexahedron", "fbar", 2), shock_dt=(2.5,), shock_t_end=2.5)
+             lock_reference=("hexahedron", "fbar", 2), lock_checks=(),
+             shock_dt=(2.5,), shock_t_end=2.5)
 
 
 # -------------------------------------------------------------- the criteria
@@ -495,6 +510,35 @@ def punch_force_error(force: float, reference: float) -> float:
         ``force / reference − 1``.
     """
     return force / reference - 1.0
+
+
+def reference_spread(lock: dict) -> dict:
+    """The error estimate of the locking study's reference, per ν.
+
+    The relative distance of the finest check run (:attr:`Plan.lock_checks`) from the
+    reference force: two formulations that converge to the same limit bound the error
+    of either by their distance.
+
+    Parameters
+    ----------
+    lock
+        The ``locking`` results of :func:`run_locking`.
+
+    Returns
+    -------
+    dict
+        {ν (str): (relative distance, (cell, volumetric, k) of the check)}; empty
+        without check runs.
+    """
+    checks = {tuple(c) for c in lock["reference"].get("checks", ())}
+    out = {}
+    for nu, ref in lock["reference"]["force"].items():
+        rows = [r for r in lock["rows"] if r["nu"] == float(nu)
+                and (r["cell"], r["volumetric"], r["k"]) in checks]
+        if rows:
+            r = max(rows, key=lambda r: r["k"])
+            out[nu] = (punch_force_error(r["force"], ref), (r["cell"], r["volumetric"], r["k"]))
+    return out
 
 
 def coupling_number(layer: dict, nu: float, T: float = 90.0 + KELVIN) -> float:
@@ -799,23 +843,25 @@ def punch_force(data: dict, comm=MPI.COMM_WORLD) -> dict:
 
 
 def run_locking(plan: Plan = FULL, on_run=None) -> dict:
-    """Punch forces at the plan's levels against the fine F-bar reference.
+    """Punch forces at the plan's levels against the fine reference.
 
     Parameters
     ----------
     plan
-        Levels and reference (:attr:`Plan.lock_levels`, :attr:`Plan.lock_reference`).
+        Levels, reference and its checks (:attr:`Plan.lock_levels`,
+        :attr:`Plan.lock_reference`, :attr:`Plan.lock_checks`).
     on_run
         Called without arguments after each punch run.
 
     Returns
     -------
     dict
-        ``reference`` (cell, volumetric, k, force per ν, dofs) and ``rows`` (cell, ν,
-        volumetric, k, dofs, force, rel_error).
+        ``reference`` (cell, volumetric, k, force per ν, dofs, checks) and ``rows``
+        (cell, ν, volumetric, k, dofs, force, rel_error), the check runs among them.
     """
     ref_cell, ref_vol, ref_k = plan.lock_reference
-    out = dict(reference=dict(cell=ref_cell, volumetric=ref_vol, k=ref_k), rows=[])
+    out = dict(reference=dict(cell=ref_cell, volumetric=ref_vol, k=ref_k,
+                              checks=[list(c) for c in plan.lock_checks]), rows=[])
     refs = {}
     for nu in LOCK_NU:
         refs[nu] = r = punch_force(punch_scene(nu, ref_vol, ref_k, ref_cell))
@@ -827,6 +873,7 @@ def run_locking(plan: Plan = FULL, on_run=None) -> dict:
     out["reference"]["dofs"] = refs[LOCK_NU[0]]["dofs"]
     runs = [(cell, nu, vol, k) for cell, ks in plan.lock_levels.items() for nu in LOCK_NU
             for vol in plan.lock_volumetric for k in ks]
+    runs += [(cell, nu, vol, k) for nu in LOCK_NU for cell, vol, k in plan.lock_checks]
     for cell, nu, vol, k in runs:
         r = punch_force(punch_scene(nu, vol, k, cell))
         err = punch_force_error(r["force"], refs[nu]["force"])
@@ -842,11 +889,6 @@ def run_locking(plan: Plan = FULL, on_run=None) -> dict:
 SHOCK_MESHES = {"hexahedron": {"cell_type": "hexahedron"},
                 "tetrahedron": {"cell_type": "tetrahedron", "tetrahedra": "extruded"},
                 "Kuhn tetrahedron": {"cell_type": "tetrahedron", "tetrahedra": "kuhn"}}
-#: A mesh of its own config instead of the demo block's (its mesh section and the cells
-#: of its layers; heat only, on GMRES/AMG): label -> config file.
-SHOCK_CONFIG_MESHES = {"hexahedron, paper mesh": ROOT / "configs" / "rigid_conductor.yaml",
-                       "hexahedron, accurate rigid-conductor mesh":
-                       ROOT / "configs" / "accurate" / "rigid_conductor.yaml"}
 #: The discretisations of the heat equation's volume terms: label -> ``physics`` keys.
 SHOCK_SCHEMES = {"consistent": {},
                  "lumped": {"lumped_capacity": True},
@@ -893,11 +935,12 @@ def shock_scene(scheme: str, dt: float, cell: str = "hexahedron", coarse: bool =
                          time={"t_end": t_end, "dt_max": dt, "dt_initial": dt, "growth": 1.0},
                          output={"fields_at": [t_end]})
     if cell in SHOCK_CONFIG_MESHES:
-        own = yaml.safe_load(SHOCK_CONFIG_MESHES[cell].read_text())
+        path, keys = SHOCK_CONFIG_MESHES[cell]
+        own = yaml.safe_load(path.read_text())
         cells = {layer["name"]: layer["cells"] for layer in own["layers"]}
         for layer in data["layers"]:
             layer["cells"] = cells[layer["name"]]
-        data["mesh"] = dict(own["mesh"])
+        data["mesh"] = {**own["mesh"], **keys}
         data["solver"] = {"linear": "fieldsplit", "blocks": "amg"}
     else:
         data["mesh"].update(SHOCK_MESHES[cell])

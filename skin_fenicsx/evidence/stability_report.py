@@ -13,11 +13,13 @@ from pathlib import Path
 from ..config import KELVIN, PAPER_LAYERS
 from ..output import atomic_write_text
 from .report import table
-from .stability import CASES, LOCK_NU, coupling_number
+from .stability import CASES, LOCK_NU, coupling_number, reference_spread
 
 __all__ = ["render", "findings", "write_report"]
 
 _MODULE = "`skin_fenicsx/evidence/stability.py`"
+#: the formulations by name in the text
+_NAMES = {"standard": "standard", "fbar": "F-bar", "mixed": "mixed"}
 
 
 def _xyz(p) -> str:
@@ -122,9 +124,24 @@ def _coupling_finding() -> list[str]:
 
 
 def _finding_level(lock: dict, cell: str) -> int:
-    """Level 2 if the study has it for ``cell``, else its finest level there."""
-    ks = {r["k"] for r in lock["rows"] if r["cell"] == cell}
-    return 2 if 2 in ks or not ks else max(ks)
+    """Level 4 (the level of the mixed formulation's 3 % criterion) if the study has it
+    for ``cell``, else its finest level there (check runs aside)."""
+    checks = {tuple(c) for c in lock["reference"].get("checks", ())}
+    ks = {r["k"] for r in lock["rows"] if r["cell"] == cell
+          and (r["cell"], r["volumetric"], r["k"]) not in checks}
+    return 4 if 4 in ks or not ks else max(ks)
+
+
+def _spread_text(lock: dict) -> str:
+    """The reference's error estimate at each ν, in words ('' without check runs)."""
+    spread = reference_spread(lock)
+    if not spread:
+        return ""
+    (cell, vol, k) = next(iter(spread.values()))[1]
+    return (f" Its error estimate: {_NAMES.get(vol, vol)} on {cell} level k = {k} lies "
+            + ", ".join(f"{100 * e:+.1f} % at ν = {nu}" for nu, (e, _) in spread.items())
+            + " from it (the finest check run; the columns of levels beyond 4 are the check "
+            "runs).")
 
 
 def _locking_findings(lock: dict) -> list[str]:
@@ -136,14 +153,17 @@ def _locking_findings(lock: dict) -> list[str]:
 
     vols = [v for v in ("standard", "fbar", "mixed")
             if any(r["volumetric"] == v for r in lock["rows"])]
-    names = {"standard": "standard", "fbar": "F-bar", "mixed": "mixed"}
 
     def errors(cell, nu, k):
-        return ", ".join(f"{err(cell, nu, v, k):+.1f} % {names[v]}" for v in vols)
+        return ", ".join(f"{err(cell, nu, v, k):+.1f} % {_NAMES[v]}" for v in vols)
 
-    return [f"- Locking ({cell}, level k = {k}): punch-force error at ν = 0.4999 "
-            f"{errors(cell, 0.4999, k)} (at ν = 0.3: {errors(cell, 0.3, k)})."
-            for cell, k in ((c, _finding_level(lock, c)) for c in ("hexahedron", "tetrahedron"))]
+    ref = lock["reference"]
+    out = [f"- Locking ({cell}, level k = {k}): punch-force error at ν = 0.4999 "
+           f"{errors(cell, 0.4999, k)} (at ν = 0.3: {errors(cell, 0.3, k)})."
+           for cell, k in ((c, _finding_level(lock, c)) for c in ("hexahedron", "tetrahedron"))]
+    out[-1] += (f" Reference: {_NAMES.get(ref['volumetric'], ref['volumetric'])} on "
+                f"{ref['cell']} level k = {ref['k']}.{_spread_text(lock)}")
+    return out
 
 
 def _shock_findings(shock: dict) -> list[str]:
@@ -319,8 +339,9 @@ def _locking_section(lock: dict) -> list[str]:
             "1 × 1 mm punch (quarter) pressed 0.15 mm, sides confined, bottom fixed, "
             f"mechanics only (`punch_scene` in {_MODULE}). Mesh level k: 2k cells "
             "through the layer and across the punch, 3k beside it. Reference: "
-            f"`volumetric: fbar` on {ref['cell']} level k = {ref['k']} "
-            f"({ref['dofs']} dofs); punch force F in N, error relative to the reference.", "",
+            f"`volumetric: {ref['volumetric']}` on {ref['cell']} level k = {ref['k']} "
+            f"({ref['dofs']} dofs); punch force F in N, error relative to the reference."
+            + _spread_text(lock), "",
             table(["cell", "ν", "reference F", "formulation"] + [f"k = {k}" for k in levels],
                   rows), ""] + _limits_section(lock)
 
@@ -408,8 +429,9 @@ def _shock_section(shock: dict) -> list[str]:
          "into six orthoschemes (`mesh.tetrahedra: kuhn`, the same nodes); *paper mesh* "
          "and *accurate rigid-conductor mesh*: the mesh sections and layer cells of "
          "configs/rigid_conductor.yaml (0.01 mm × 0.5 mm stratum corneum cells) and "
-         "configs/accurate/rigid_conductor.yaml (0.01 mm × 0.0625 mm), heat only, GMRES on "
-         "AMG. Heat terms: "
+         "configs/accurate/rigid_conductor.yaml (0.01 mm × 0.0625 mm); *accurate full "
+         "mesh*: those of configs/accurate/full.yaml (0.02 mm × 0.125 mm), as hexahedra "
+         "and as extruded tetrahedra; heat only, GMRES on AMG. Heat terms: "
          "*consistent* (Gauss quadrature), *lumped* (the capacity by the vertex rule, "
          "`physics.lumped_capacity`), *vertex* (capacity, conduction, perfusion and "
          "metabolic heat by the vertex rule, `physics.heat_quadrature: vertex`), "
