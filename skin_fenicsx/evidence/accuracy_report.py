@@ -133,16 +133,16 @@ def _ladder_names(cases) -> str:
 
 
 def _case_label(case: cv.Case) -> str:
+    vl = (", vertex rule in " + " and ".join(n.replace("_", " ") for n in case.vertex_layers)
+          if case.vertex_layers else "")
     if case.config:
-        return f"`{case.config}`"
+        return f"`{case.config}`{vl}"
     step = f"tol_T {case.tol_T:g} K" if case.tol_T is not None else f"Δt {case.dt:g} s"
     return f"{case.mesh} level {case.level}, {case.scheme.upper()}, {step}" + \
         (", lumped capacity" if case.lumped else "") + \
         (", vertex-rule heat terms" if case.heat == "vertex" else "") + \
         (", Kuhn tetrahedra" if case.kuhn else "") + \
-        (", degree 2" if case.degree == 2 else "") + (", GMRES/AMG" if case.amg else "") + \
-        (", vertex rule in " + " and ".join(n.replace("_", " ") for n in case.vertex_layers)
-         if case.vertex_layers else "")
+        (", degree 2" if case.degree == 2 else "") + (", GMRES/AMG" if case.amg else "") + vl
 
 
 def _mesh_lines(analyses) -> list[str]:

@@ -101,21 +101,26 @@ class Case:
     @property
     def name(self) -> str:
         """The folder name of the case."""
+        vl = ("_v" + "-".join("".join(w[0] for w in n.split("_")) for n in self.vertex_layers)
+              if self.vertex_layers else "")
         if self.config:
-            return f"accurate_{Path(self.config).stem}"
+            return f"accurate_{Path(self.config).stem}{vl}"
         step = f"tol{self.tol_T:g}" if self.tol_T is not None else f"dt{self.dt:g}"
         end = "" if self.t_end == 50.0 else f"_to{self.t_end:g}"
         return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}" + \
             ("_lumped" if self.lumped else "") + ("_vertex" if self.heat == "vertex" else "") + \
             ("_kuhn" if self.kuhn else "") + ("_deg2" if self.degree == 2 else "") + \
-            ("_amg" if self.amg else "") + ("_mumps" if self.mumps else "") + \
-            ("_v" + "-".join("".join(w[0] for w in n.split("_")) for n in self.vertex_layers)
-             if self.vertex_layers else "")
+            ("_amg" if self.amg else "") + ("_mumps" if self.mumps else "") + vl
+
+    def _vertex_layers_override(self) -> list[str]:
+        return (["physics.vertex_layers=[" + ", ".join(self.vertex_layers) + "]"]
+                if self.vertex_layers else [])
 
     def overrides(self, stress_times) -> list[str]:
-        """The ``--set`` arguments of the case."""
+        """The ``--set`` arguments of the case (a shipped config: only its vertex layers,
+        if the case names them)."""
         if self.config:
-            return []
+            return self._vertex_layers_override()
         out = []
         if self.mesh in BASES:
             m = dict(BASES[self.mesh])
@@ -136,8 +141,7 @@ class Case:
         out += [f"mesh.degree={self.degree}"] if self.degree != 1 else []
         out += ["solver.linear=fieldsplit", "solver.blocks=amg"] if self.amg else []
         out += ["solver.linear=mumps"] if self.mumps else []
-        out += ["physics.vertex_layers=[" + ", ".join(self.vertex_layers) + "]"] \
-            if self.vertex_layers else []
+        out += self._vertex_layers_override()
         return out + ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
 
 
@@ -199,6 +203,13 @@ def _configs(scene: str, search: bool = True) -> tuple:
               if accurate.is_file() else ()))
 
 
+def _accurate_top_vertex(scene: str) -> tuple:
+    """The shipped accurate config with the vertex rule in the flat top layers (the
+    *top-vertex* heat terms of docs/stability.md), beside the config as shipped: what the
+    maximum principle costs on its mesh."""
+    return (Case("config", config=f"configs/accurate/{scene}.yaml", vertex_layers=TOP_LAYERS),)
+
+
 #: the flat top layers, where the Gauss rule breaks the maximum principle (docs/stability.md)
 TOP_LAYERS = ("stratum_corneum", "viable_epidermis")
 
@@ -234,7 +245,7 @@ STUDIES = {
     "full": Study("full", tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2)),
                   _tols(0, (0.1, 0.01, 0.001)),
                   _configs("full", search=False) + _vertex_cases((0,), (0, 1))
-                  + _top_vertex_cases(False),
+                  + _top_vertex_cases(False) + _accurate_top_vertex("full"),
                   alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,))),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
     # (level 2 with GMRES on AMG: MUMPS took 2710 s for it on one rank)
