@@ -602,6 +602,24 @@ def test_the_top_layer_vertex_rule_keeps_the_demo_shock_within_a_tenth_of_a_kelv
     assert lumped["violation_cold_K"] > 1.0, lumped
 
 
+def test_the_accurate_full_mesh_keeps_the_shock_within_a_tenth_of_a_kelvin():
+    """The mesh of configs/accurate/full.yaml (0.02 mm × 0.125 mm stratum corneum cells),
+    90 °C shock at Δt = 0.05 s: as hexahedra the lumped capacity alone undershoots by
+    kelvins and the vertex rule in the two top layers keeps it within 0.1 K of 37 °C; as
+    extruded tetrahedra the lumped capacity alone does."""
+    hexa, tets = "hexahedron, accurate full mesh", "tetrahedron, accurate full mesh"
+    own = yaml.safe_load(ST.SHOCK_CONFIG_MESHES[hexa][0].read_text())
+    cfg = config_from_dict(ST.shock_scene("lumped", 0.05, tets))
+    assert cfg.mesh.cell_type == "tetrahedron"
+    assert cfg.mesh.patch_cells == own["mesh"]["patch_cells"]
+    lumped = ST.run_case(ST.shock_scene("lumped", 0.05, hexa, t_end=0.1), COMM)
+    assert lumped["violation_cold_K"] > 1.0, lumped
+    top = ST.run_case(ST.shock_scene("top-vertex", 0.05, hexa, t_end=0.5), COMM)
+    assert top["status"] == "converged" and top["violation_cold_K"] < 0.1, top
+    tet = ST.run_case(ST.shock_scene("lumped", 0.05, tets, t_end=0.5), COMM)
+    assert tet["status"] == "converged" and tet["violation_cold_K"] < 0.1, tet
+
+
 @pytest.mark.parametrize("cell", ["hexahedron", "Kuhn tetrahedron"])
 def test_vertex_heat_terms_give_an_m_matrix(cell):
     """The heat-only Newton matrix (capacity, conduction, perfusion, cooling) has no
