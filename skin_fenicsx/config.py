@@ -1168,6 +1168,6 @@ def known_risks(cfg: Config) -> list[str]:
                    "it, but locks")
     if pressed and p.volumetric == "standard" and nu_max >= 0.49:
         out.append(f"ν up to {nu_max:g} with physics.volumetric = standard: P1/Q1 lock "
-                   "(punch force +82 % on hexahedra at ν = 0.49, level k = 2, "
+                   "(punch force +96 % on hexahedra at ν = 0.49, level k = 2, "
                    "docs/stability.md); physics.volumetric: mixed does not lock")
     return out

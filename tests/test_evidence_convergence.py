@@ -154,3 +154,17 @@ def test_work_precision_quick_runs(tmp_path):
     rows = [line for line in text.splitlines() if line.startswith("| T level 0")]
     assert len(rows) == 3 and all(" – | – |" not in row for row in rows)
     assert (tmp_path / "work_precision.png").is_file()
+
+
+def test_a_shipped_config_case_takes_only_its_vertex_layers():
+    """A case of a shipped config runs the file as it is, or with the vertex rule in the
+    layers it names: its own folder, label and one override, and no mesh or time keys."""
+    plain = cv.Case("config", config="configs/accurate/full.yaml")
+    top = cv.Case("config", config="configs/accurate/full.yaml", vertex_layers=cv.TOP_LAYERS)
+    assert plain.overrides((12.5, 25.0)) == []
+    assert top.overrides((12.5, 25.0)) == [
+        "physics.vertex_layers=[stratum_corneum, viable_epidermis]"]
+    assert (plain.name, top.name) == ("accurate_full", "accurate_full_vsc-ve")
+    assert accuracy_report._case_label(top) == (
+        "`configs/accurate/full.yaml`, vertex rule in stratum corneum and viable epidermis")
+    assert top in cv.STUDIES["full"].configs
