@@ -52,10 +52,8 @@ __all__ = ["Case", "CASES", "Plan", "FULL", "QUICK", "SECTIONS", "base_scene", "
            "all_layers", "one_layer", "case_scene", "reference_scene", "temperature_bounds",
            "violation", "temperature_summary", "probe_distance", "punch_force_error",
            "coupling_number", "Monitor", "run_observed", "run_case", "run_cases", "punch_scene",
-           "punch_force",
-           "run_locking", "reference_spread", "SHOCK_MESHES", "SHOCK_SCHEMES", "shock_scene",
-           "mmatrix_check",
-           "run_shock", "LoadSampler",
+           "punch_force", "run_locking", "reference_spread", "SHOCK_MESHES", "SHOCK_SCHEMES",
+           "SHOCK_CONFIG_MESHES", "shock_scene", "mmatrix_check", "run_shock", "LoadSampler",
            "run_sections", "check_request", "command_line", "LOCK_NU", "SHOCK_DT"]
 
 log = get_logger("stability")
