@@ -52,9 +52,9 @@ __all__ = ["Case", "CASES", "Plan", "FULL", "QUICK", "SECTIONS", "base_scene", "
            "all_layers", "one_layer", "case_scene", "reference_scene", "temperature_bounds",
            "violation", "temperature_summary", "probe_distance", "punch_force_error",
            "coupling_number", "Monitor", "run_observed", "run_case", "run_cases", "punch_scene",
-           "punch_force", "run_locking", "reference_spread", "SHOCK_MESHES", "SHOCK_SCHEMES",
-           "SHOCK_CONFIG_MESHES", "shock_scene", "mmatrix_check", "run_shock", "LoadSampler",
-           "run_sections", "check_request", "command_line", "LOCK_NU", "SHOCK_DT"]
+           "punch_force", "run_locking", "check_runs", "reference_spread", "SHOCK_MESHES",
+           "SHOCK_SCHEMES", "SHOCK_CONFIG_MESHES", "shock_scene", "mmatrix_check", "run_shock",
+           "LoadSampler", "run_sections", "check_request", "command_line", "LOCK_NU", "SHOCK_DT"]
 
 log = get_logger("stability")
 
@@ -510,6 +510,12 @@ def punch_force_error(force: float, reference: float) -> float:
     return force / reference - 1.0
 
 
+def check_runs(lock: dict) -> set:
+    """The (cell, volumetric, k) of the locking study's check runs (none in results
+    written before the check runs existed)."""
+    return {tuple(c) for c in lock["reference"].get("checks", ())}
+
+
 def reference_spread(lock: dict) -> dict:
     """The error estimate of the locking study's reference, per ν.
 
@@ -528,7 +534,7 @@ def reference_spread(lock: dict) -> dict:
         {ν (str): (relative distance, (cell, volumetric, k) of the check)}; empty
         without check runs.
     """
-    checks = {tuple(c) for c in lock["reference"].get("checks", ())}
+    checks = check_runs(lock)
     out = {}
     for nu, ref in lock["reference"]["force"].items():
         rows = [r for r in lock["rows"] if r["nu"] == float(nu)

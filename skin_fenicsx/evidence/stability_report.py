@@ -13,7 +13,7 @@ from pathlib import Path
 from ..config import KELVIN, PAPER_LAYERS
 from ..output import atomic_write_text
 from .report import table
-from .stability import CASES, LOCK_NU, coupling_number, reference_spread
+from .stability import CASES, LOCK_NU, check_runs, coupling_number, reference_spread
 
 __all__ = ["render", "findings", "write_report"]
 
@@ -126,7 +126,7 @@ def _coupling_finding() -> list[str]:
 def _finding_level(lock: dict, cell: str) -> int:
     """Level 4 (the level of the mixed formulation's 3 % criterion) if the study has it
     for ``cell``, else its finest level there (check runs aside)."""
-    checks = {tuple(c) for c in lock["reference"].get("checks", ())}
+    checks = check_runs(lock)
     ks = {r["k"] for r in lock["rows"] if r["cell"] == cell
           and (r["cell"], r["volumetric"], r["k"]) not in checks}
     return 4 if 4 in ks or not ks else max(ks)
