@@ -602,22 +602,28 @@ def test_the_top_layer_vertex_rule_keeps_the_demo_shock_within_a_tenth_of_a_kelv
     assert lumped["violation_cold_K"] > 1.0, lumped
 
 
-def test_the_accurate_full_mesh_keeps_the_shock_within_a_tenth_of_a_kelvin():
-    """The mesh of configs/accurate/full.yaml (0.02 mm × 0.125 mm stratum corneum cells),
-    90 °C shock at Δt = 0.05 s: as hexahedra the lumped capacity alone undershoots by
-    kelvins and the vertex rule in the two top layers keeps it within 0.1 K of 37 °C; as
-    extruded tetrahedra the lumped capacity alone does."""
+def test_the_accurate_full_config_keeps_the_shock_within_a_tenth_of_a_kelvin():
+    """configs/accurate/full.yaml as shipped (lumped capacity; 0.02 mm × 0.125 mm stratum
+    corneum cells under the patch, outer cells from 0.063 mm at its edge), 90 °C shock at
+    Δt = 0.05 s: as hexahedra and as extruded tetrahedra it stays within 0.1 K of 37 °C.
+    With a first outer cell as wide as a patch cell (0.127 mm) the hexahedra undershoot
+    by kelvins, and the vertex rule in the two top layers is what keeps them in bounds."""
     hexa, tets = "hexahedron, accurate full mesh", "tetrahedron, accurate full mesh"
+    wide = "hexahedron, accurate full mesh, wide first outer cell"
     own = yaml.safe_load(ST.SHOCK_CONFIG_MESHES[hexa][0].read_text())
-    cfg = config_from_dict(ST.shock_scene("lumped", 0.05, tets))
-    assert cfg.mesh.cell_type == "tetrahedron"
-    assert cfg.mesh.patch_cells == own["mesh"]["patch_cells"]
-    lumped = ST.run_case(ST.shock_scene("lumped", 0.05, hexa, t_end=0.1), COMM)
+    assert own["physics"]["lumped_capacity"] is True
+    cfg = config_from_dict(ST.shock_scene("lumped", 0.05, tets)).mesh
+    assert cfg.cell_type == "tetrahedron"
+    assert (cfg.patch_cells, cfg.outer_cells) == (own["mesh"]["patch_cells"],
+                                                  own["mesh"]["outer_cells"])
+    for cell, t_end in ((hexa, 0.1), (tets, 0.5)):
+        r = ST.run_case(ST.shock_scene("lumped", 0.05, cell, t_end=t_end), COMM)
+        assert r["status"] == "converged" and r["violation_cold_K"] < 0.1, (cell, r)
+    assert config_from_dict(ST.shock_scene("lumped", 0.05, wide)).mesh.outer_cells == 14
+    lumped = ST.run_case(ST.shock_scene("lumped", 0.05, wide, t_end=0.1), COMM)
     assert lumped["violation_cold_K"] > 1.0, lumped
-    top = ST.run_case(ST.shock_scene("top-vertex", 0.05, hexa, t_end=0.5), COMM)
+    top = ST.run_case(ST.shock_scene("top-vertex", 0.05, wide, t_end=0.5), COMM)
     assert top["status"] == "converged" and top["violation_cold_K"] < 0.1, top
-    tet = ST.run_case(ST.shock_scene("lumped", 0.05, tets, t_end=0.5), COMM)
-    assert tet["status"] == "converged" and tet["violation_cold_K"] < 0.1, tet
 
 
 @pytest.mark.parametrize("cell", ["hexahedron", "Kuhn tetrahedron"])

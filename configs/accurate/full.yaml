@@ -25,7 +25,7 @@ layers:
 mesh:
   cell_type: hexahedron
   patch_cells: 8
-  outer_cells: 14
+  outer_cells: 17
   outer_progression: 1.25
 indenter: {half_width: 1.0, depth: 3.0, t_press: 25.0, t_release: 50.0,
            T_press: 90.0, T_release: 37.0}
