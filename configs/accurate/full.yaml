@@ -6,12 +6,15 @@
 # (docs/accuracy.md): time error controlled (BDF2, tol_T 0.02 K, tol_u 2e-5 mm; the
 # history restarts at the jump at 25 s), in-plane cells finer (they carry the spatial
 # error of the probe curves), lumped capacity (no instantaneous jump of the nodes next to
-# the patch when its temperature steps).  Measured against the extrapolated reference
-# (docs/accuracy.md): 0.08 / 0.64 / 0.55 / 0.05 K at the stratum corneum / viable
-# epidermis / dermis / fat probes and 9 % in the stress measures, 38,088 dofs, 215
-# steps, 298 s on `mpirun -n 2` (idle cores).  That is 2-10x closer than the paper's
-# setting (1.4 / 6.3 / 2.4 / 0.5 K, 11 %), but not within the 0.1 K and 2 % targets,
-# which no setting measured here reaches in the coupled scene (see docs/accuracy.md).
+# the patch when its temperature steps), and outer cells that start at 0.063 mm at the
+# patch edge (17 at growth 1.25): with them the 90 °C shock of docs/stability.md stays
+# within 0.1 K of the data at every time step, where a first outer cell of 0.127 mm
+# (14 cells) undershoots 37 °C by 3.2 K.  Measured against the extrapolated reference
+# (docs/accuracy.md): 0.07 / 0.61 / 0.47 / 0.08 K at the stratum corneum / viable
+# epidermis / dermis / fat probes and 8.6 % in the stress measures, 48,672 dofs, 392 s
+# on `mpirun -n 2` (idle cores).  That is 5-20x closer than the paper's setting
+# (1.4 / 6.3 / 2.4 / 0.5 K, 11 %), but not within the 0.1 K and 2 % targets, which no
+# setting measured here reaches in the coupled scene (see docs/accuracy.md).
 # mesh.degree: 2 was measured as an alternative (docs/performance.md, work precision): at
 # the same nodes it has 0.6-0.75x the probe error of degree 1 for 1.1-1.8x the time, and
 # it cannot lump the capacity; the lumped degree-1 setting here reaches the same dermis
