@@ -49,7 +49,9 @@ STUDIES = {
         *(_bdf2("G1", k) for k in (0, 1)),
         *(_tol("G1", k) for k in (0, 1, 2)), _tol("G1", 1, 0.1),
         _be("G1", 0, degree=2), *(_tol("G1", k, degree=2) for k in (0, 1)),
-        _tol("G1", 1, 0.1, degree=2), _accurate("rigid_conductor")),
+        _tol("G1", 1, 0.1, degree=2),
+        # level 0 of the accurate config's mesh, lumped: degree 1 against degree 2 above
+        cv.Case("A4", 0, "bdf2", tol_T=0.02, lumped=True), _accurate("rigid_conductor")),
     "full": (
         *(_be("G1", k) for k in (0, 1)), _bdf2("G1", 0),
         *(_tol("G1", k) for k in (0, 1)),
