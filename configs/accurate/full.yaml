@@ -16,7 +16,7 @@
 # (1.4 / 6.3 / 2.4 / 0.5 K, 11 %), but not within the 0.1 K and 2 % targets, which no
 # setting measured here reaches in the coupled scene (see docs/accuracy.md).
 # mesh.degree: 2 was measured as an alternative (docs/performance.md, work precision): at
-# the same nodes it has 0.6-0.75x the probe error of degree 1 for 1.1-1.8x the time, and
+# the same nodes it has 0.6-0.75x the probe error of degree 1 for 1.3-2.7x the time, and
 # it cannot lump the capacity; the lumped degree-1 setting here reaches the same dermis
 # error more cheaply.
 name: full_accurate
