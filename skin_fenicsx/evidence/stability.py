@@ -272,7 +272,7 @@ SHOCK_CONFIG_MESHES = {
     "hexahedron, accurate rigid-conductor mesh": (_ACCURATE / "rigid_conductor.yaml", {}),
     "hexahedron, accurate full mesh": (_ACCURATE / "full.yaml", {}),
     # the same with a first outer cell as wide as a patch cell: 14 outer cells at growth
-    # 1.25, the first 0.127 mm wide (the config's start at about 0.065 mm)
+    # 1.25, the first 0.127 mm wide (the config's first outer cell is 0.063 mm)
     "hexahedron, accurate full mesh, wide first outer cell":
         (_ACCURATE / "full.yaml", {"outer_cells": 14, "outer_progression": 1.25}),
     "tetrahedron, accurate full mesh": (_ACCURATE / "full.yaml",
