@@ -75,6 +75,40 @@ def test_orders_and_reference_are_recovered(synthetic):
     assert (np.max(a.ref.error) < 1e-9) == (p == 2.0 and q == 2.0)
 
 
+@pytest.mark.parametrize("growth", [0.0, 0.1])
+def test_the_transfer_error_of_the_time_correction_covers_a_level_dependent_time_error(
+        tmp_path, growth):
+    """The space ladder's time error grows by ``growth`` per level: the reference, which
+    carries level 0's time error to level 2 (and extrapolates in space through it), is
+    off by about (2 + 1/3) · growth · τ; its transfer error, which the alternative ladder
+    (time-converged on levels 0 and 1) measures, covers it within a fifth, and with errors
+    that add both are zero.  The missing case is listed, not tabled."""
+    st = cv.Study("scene", tuple(cv.Case("G1", k, "bdf2", 0.5) for k in range(3)),
+                  tuple(cv.Case("G1", 0, "bdf2", dt) for dt in (0.5, 0.25, 0.125)),
+                  (cv.Case("P", 0, "be", 0.5),),
+                  alt_space=tuple(cv.Case("G1", k, "bdf2", tol_T=0.01) for k in range(2)),
+                  stress_times=(25.0,), time_ratio=2.0, formal_time=2.0)
+    out = tmp_path / "scene"
+
+    def curve(level, dt):
+        return exact(T) + 0.8 * 4.0 ** -level * space_error(T) + \
+            3.0 * dt ** 2 * (1 + growth * level) * time_error(T)
+
+    for c in (*st.space, *st.time):
+        write_run(out / c.name, T, curve(c.level, c.dt), snapshots=snap(1.0, 0.5))
+    for c in st.alt_space:
+        write_run(out / c.name, T, curve(c.level, 0.0), snapshots=snap(1.0, 0.5))
+    a = accuracy_report.analyse(st, base=tmp_path)
+    off = np.max(np.abs(a.ref.curves - exact(T)), axis=0)
+    tau = np.max(np.abs(3.0 * 0.25 * time_error(T)), axis=0)
+    assert off == pytest.approx(7 / 3 * growth * tau, rel=0.2, abs=1e-9)
+    assert a.ref.transfer == pytest.approx(off, rel=0.2, abs=1e-9)
+    assert np.all(a.ref.error >= off - 1e-9)
+    block = accuracy_report.render(a, "test", 1, "x.png")
+    assert "no stored run" in block and "P level 0, BE, Δt 0.5 s." in block
+    assert "| P level 0" not in block
+
+
 def test_case_error_is_the_offset_and_the_report_is_written(synthetic, tmp_path):
     st, base, _, _ = synthetic
     a = accuracy_report.analyse(st, base)

@@ -65,7 +65,7 @@ def analyse(study: cv.Study, base: Path) -> Analysis:
                     study.time_ratio)
     alt = cv.ladder([out / c.name for c in study.alt_space], study.stress_times, grid) \
         if len(study.alt_space) >= 2 else None
-    ref = cv.reference(study, space, tim)
+    ref = cv.reference(study, space, tim, alt)
     rows = []
     for case in study.cases:
         d = out / case.name
@@ -170,7 +170,7 @@ def meets_targets(r: dict) -> bool:
 
 def _case_rows(a: Analysis) -> list:
     rows = []
-    for r in a.rows:
+    for r in (r for r in a.rows if r["status"] != "not run"):
         ok = meets_targets(r)
         per = r["probe"] if r["probe"] is not None else [None] * len(a.ref.labels)
         rows.append([_case_label(r["case"]), r.get("rev"), r.get("ranks"), r.get("dofs"),
@@ -198,19 +198,26 @@ def _scene_section(a: Analysis) -> list[str]:
                 _additivity_line(a), ""]
     if r.stress:
         out += ["### Stress measures", "", _stress_table(a), ""]
-    rows = [[k, fmt(ps, 2), fmt(pt, 2), cs, ct, e] for k, ps, pt, cs, ct, e in
-            zip(r.labels, r.p_space, r.p_time, r.space_correction, r.time_correction, r.error)]
+    tr = r.transfer if r.transfer is not None else np.zeros(len(r.labels))
+    rows = [[k, fmt(ps, 2), fmt(pt, 2), cs, ct, t, e] for k, ps, pt, cs, ct, t, e in
+            zip(r.labels, r.p_space, r.p_time, r.space_correction, r.time_correction, tr,
+                r.error)]
     out += ["### Reference", "",
             "Finest level + its Richardson correction in space + the time error of the "
             "space ladder's time setting (the time ladder's extrapolated limit minus the "
             "base level's run).  Orders used (observed; the formal one, 2 in space and 2/3 "
             "per tolerance decade for BDF2 with error control, where the observed one is "
-            "not usable); the largest corrections over time; the error estimate of the "
+            "not usable); the largest corrections over time.  The error estimate of the "
             "reference is the spread between extrapolating with the observed and with the "
-            "formal order.  Stored in "
+            "formal order, in space and in time, plus the *transfer* error of taking the "
+            "base level's time error for the finest level's: the fraction by which the "
+            "difference between the two time settings of the additivity check changes "
+            "from level 0 to its last level, times the time correction, times the number "
+            "of levels over which it is carried (`convergence._transfer`; 0 without the "
+            "check).  Stored in "
             f"`docs/reference/{st.scene}_probes.csv` and `{st.scene}_stress.csv`.", "",
             table(["probe", "order space", "order time", "space corr. K", "time corr. K",
-                   "reference error K"], rows), ""]
+                   "transfer K", "reference error K"], rows), ""]
     head = ["case", "code", "ranks", "dofs", "steps", "wall s", "peak MB/rank",
             *[f"{k} K" for k in r.labels], "stress err", "time-error estimate K",
             f"≤ {TARGET_K:g} K and {100 * TARGET_REL:g} %"]
@@ -220,6 +227,11 @@ def _scene_section(a: Analysis) -> list[str]:
             f"{', '.join(f'{t:g}' for t in st.stress_times)} s; time-error estimate: the "
             "largest accumulated local error estimate at a probe (summary.json, adaptive "
             "runs).", "", table(head, _case_rows(a)), ""]
+    missing = [_case_label(r["case"]) for r in a.rows if r["status"] == "not run"]
+    if missing:
+        out += [f"Cases of the study with no stored run, left out of the table "
+                f"(`scripts/convergence.py --scene {st.scene}` runs them): "
+                + "; ".join(missing) + ".", ""]
     return out
 
 

@@ -241,11 +241,14 @@ def _vertex_cases(tol_levels, dt_levels, dts=(0.5,)):
 
 #: The studies of ``scripts/convergence.py``; ``smoke`` is its ``--quick`` (2 s, tiny).
 STUDIES = {
-    # the coupled scene: levels at fixed Δt = 0.5 s (the finest level is the cost limit)
-    "full": Study("full", tuple(Case("G1", k, "bdf2", 0.5) for k in (0, 1, 2)),
+    # the coupled scene: levels adaptive at 0.1 K (the finest level is the cost limit;
+    # at fixed Δt = 0.5 s the time correction carried from level 0 to level 2 was not
+    # transferable: the additivity check moved by 0.39 K in the viable epidermis)
+    "full": Study("full", _tols(0, (0.1,)) + _tols(1, (0.1,)) + _tols(2, (0.1,)),
                   _tols(0, (0.1, 0.01, 0.001)),
-                  _configs("full", search=False) + _vertex_cases((0,), (0, 1))
-                  + _top_vertex_cases(False) + _accurate_top_vertex("full"),
+                  (Case("G1", 0, "bdf2", 0.5),) + _configs("full", search=False)
+                  + _vertex_cases((0,), (0, 1)) + _top_vertex_cases(False)
+                  + _accurate_top_vertex("full"),
                   alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,))),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
     # (level 2 with GMRES on AMG: MUMPS took 2710 s for it on one rank)
@@ -417,6 +420,7 @@ class Reference:
     stress: dict  # (key, t) -> value
     stress_error: dict  # (key, t) -> relative
     stress_p: dict
+    transfer: np.ndarray | None = None  # per probe (K): part of ``error``, see _transfer
 
 
 def _correction(fine, coarse, p_obs, ratio: float, formal: float):
@@ -441,40 +445,74 @@ def _last_orders(lad: Ladder, formal: float, key=None):
     return lad.orders[-1] if len(lad.orders) else np.full(len(lad.labels), formal)
 
 
-def _combine(space_vals, time_vals, ps, pt, rs, rt, fs, ft):
-    """Finest level + space correction + (time-converged base level − base level)."""
+def _peak(x):
+    """Max over time of |x| (per probe for curves, the value itself for a stress scalar)."""
+    return np.nanmax(np.abs(x), axis=0) if np.ndim(x) > 1 else np.abs(x)
+
+
+def _transfer(space_vals, alt_vals, ct, p, ratio: float):
+    """The error of taking the base level's time error for the finest level's.
+
+    The alternative ladder runs the first levels at another time setting; between its
+    level n and level 0 the difference of the two settings' curves changes by
+    D = (S_n − S_0) − (A_n − A_0), a fraction ρ = max|D| / max|A_0 − S_0| (at most 1) of
+    that difference at level 0.  The time error of the space ladder's setting is taken to
+    change by the same fraction per n levels, linearly in the level, δ = ρ · max|ct| / n
+    per level (ct: the time correction).  The reference, level m plus its Richardson
+    correction at order ``p``, then carries δ · (m + 1 / (ratio^p − 1)).  Zero without an
+    alternative ladder."""
+    if alt_vals is None or len(alt_vals) < 2:
+        return np.zeros_like(_peak(ct))
+    n, m = min(len(alt_vals), len(space_vals)) - 1, len(space_vals) - 1
+    d = _peak((space_vals[n] - space_vals[0]) - (alt_vals[n] - alt_vals[0]))
+    g = _peak(alt_vals[0] - space_vals[0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rho = np.where(g > 0, np.minimum(1.0, d / g), np.where(d > 0, 1.0, 0.0))
+    return rho * _peak(ct) / n * (m + 1.0 / (ratio ** np.asarray(p, dtype=float) - 1.0))
+
+
+def _combine(space_vals, time_vals, alt_vals, orders, ratios, formals):
+    """Finest level + space correction + (time-converged base level − base level); the
+    error estimate: the two Richardson spreads plus the transfer error of the time
+    correction (:func:`_transfer`)."""
+    (ps, pt), (rs, rt), (fs, ft) = orders, ratios, formals
     cs, es, ps = _correction(space_vals[-1], space_vals[-2], ps, rs, fs)
     ctf, et, pt = _correction(time_vals[-1], time_vals[-2], pt, rt, ft)
     ct = time_vals[-1] + ctf - space_vals[0]
-    return space_vals[-1] + cs + ct, cs, ct, es + et, ps, pt
+    tr = _transfer(space_vals, alt_vals, ct, ps, rs)
+    return space_vals[-1] + cs + ct, cs, ct, es + et + tr, ps, pt, tr
 
 
-def reference(study: Study, space: Ladder, tim: Ladder) -> Reference:
+def reference(study: Study, space: Ladder, tim: Ladder, alt: Ladder | None = None) -> Reference:
     """The reference of a study from its space and time ladders (same output times).
 
     The time ladder runs on the space ladder's coarsest level: the time error of that
     level's run is the time ladder's extrapolated limit minus it, and it is taken to be
-    the time error of every level (errors that add; ``alt_space`` checks it).
+    the time error of every level (errors that add).  ``alt``, the first levels at
+    another time setting (``study.alt_space``), measures how far that holds: its transfer
+    error (:func:`_transfer`) is part of the reference's error estimate.
 
     Returns
     -------
     Reference
     """
     fs, ft, rs, rt = study.formal_space, study.formal_time, space.ratio, tim.ratio
-    curves, cs, ct, err, ps, pt = _combine(
-        space.curves, tim.curves, _last_orders(space, fs), _last_orders(tim, ft),
-        rs, rt, fs, ft)
+    curves, cs, ct, err, ps, pt, tr = _combine(
+        space.curves, tim.curves, alt.curves if alt is not None else None,
+        (_last_orders(space, fs), _last_orders(tim, ft)), (rs, rt), (fs, ft))
     sv, se, sp = {}, {}, {}
     for key in space.stress[-1]:
         v = np.array([x.get(key, np.nan) for x in space.stress])
         w = np.array([x.get(key, np.nan) for x in tim.stress])
-        val, _, _, e, a, b = _combine(v, w, _last_orders(space, fs, key),
-                                      _last_orders(tim, ft, key), rs, rt, fs, ft)
-        sv[key], sp[key] = float(val), (float(a), float(b))
+        a = np.array([x.get(key, np.nan) for x in alt.stress]) if alt is not None else None
+        val, _, _, e, o_s, o_t, _ = _combine(
+            v, w, a, (_last_orders(space, fs, key), _last_orders(tim, ft, key)),
+            (rs, rt), (fs, ft))
+        sv[key], sp[key] = float(val), (float(o_s), float(o_t))
         se[key] = float(e / abs(val)) if val else math.nan
     return Reference(space.t, space.labels, curves, np.nanmax(err, axis=0),
                      np.nanmax(np.abs(cs), axis=0), np.nanmax(np.abs(ct), axis=0), ps, pt,
-                     sv, se, sp)
+                     sv, se, sp, tr)
 
 
 def load_reference(scene: str, folder: Path | None = None) -> Reference:
