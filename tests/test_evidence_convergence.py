@@ -73,6 +73,7 @@ def test_orders_and_reference_are_recovered(synthetic):
         pytest.approx(0.5, abs=1e-12)
     # the error estimate of the reference is the spread against the formal order 2
     assert (np.max(a.ref.error) < 1e-9) == (p == 2.0 and q == 2.0)
+    assert a.check is None and np.all(a.ref.transfer == 0)  # no alternative ladder
 
 
 @pytest.mark.parametrize("growth", [0.0, 0.1])
@@ -104,7 +105,13 @@ def test_the_transfer_error_of_the_time_correction_covers_a_level_dependent_time
     assert off == pytest.approx(7 / 3 * growth * tau, rel=0.2, abs=1e-9)
     assert a.ref.transfer == pytest.approx(off, rel=0.2, abs=1e-9)
     assert np.all(a.ref.error >= off - 1e-9)
+    # the check from the time-converged levels alone recovers the solution within its
+    # spread, and tells the reference apart where the transfer fails
+    check = np.max(np.abs(a.check.curves - exact(T)), axis=0)
+    assert np.all(check <= a.check.spread + 1e-9)
+    assert a.check.difference == pytest.approx(off, abs=np.max(a.check.spread) + 1e-9)
     block = accuracy_report.render(a, "test", 1, "x.png")
+    assert "### Check of the reference" in block
     assert "no stored run" in block and "P level 0, BE, Δt 0.5 s." in block
     assert "| P level 0" not in block
 

@@ -40,6 +40,7 @@ class Analysis:
     ref: cv.Reference
     rows: list  # one dict per case
     alt: cv.Ladder | None = None  # the levels at the other time setting
+    check: cv.CrossCheck | None = None  # the reference again, from ``alt``
 
 
 def _info(run_dir: Path) -> dict:
@@ -70,7 +71,8 @@ def analyse(study: cv.Study, base: Path) -> Analysis:
     for case in study.cases:
         d = out / case.name
         rows.append(dict(case=case, **_info(d), **cv.case_error(d, ref)))
-    return Analysis(study, out, space, tim, ref, rows, alt)
+    return Analysis(study, out, space, tim, ref, rows, alt,
+                    cv.cross_check(study, space, tim, alt, ref))
 
 
 def write_reference(a: Analysis, folder: Path) -> list[Path]:
@@ -180,6 +182,38 @@ def _case_rows(a: Analysis) -> list:
     return rows
 
 
+def _check_section(a: Analysis) -> list[str]:
+    """The reference against its second estimate from the alternative ladder
+    (:func:`~skin_fenicsx.evidence.convergence.cross_check`), and the shipped configs
+    against both."""
+    c, r = a.check, a.ref
+    if c is None:
+        return []
+    rows = [[k, e, s, d, "yes" if d <= e + s else "no"]
+            for k, e, s, d in zip(r.labels, r.error, c.spread, c.difference)]
+    out = ["### Check of the reference", "",
+           f"The reference again, from the levels at the other time setting alone "
+           f"({', '.join(c.names)}): the last one, its Richardson correction at the orders "
+           "of the reference, and its base level's time error from the time ladder.  "
+           "*Spread*: between that order and the formal one.  Where the two estimates differ "
+           "by more than their error estimates together, one of them is off by the "
+           "difference.", "",
+           table(["probe", "reference error K", "check spread K", "|reference − check| K",
+                  "within both estimates"], rows), ""]
+    for row in (x for x in a.rows if x["case"].config and x["status"] == "completed"):
+        vals = _case_curves(row["case"], a)
+        out += [f"{_case_label(row['case'])} against the check: "
+                + " / ".join(fmt(v) for v in np.nanmax(np.abs(vals - c.curves), axis=0))
+                + " K (against the reference: "
+                + " / ".join(fmt(v) for v in row["probe"]) + " K).", ""]
+    return out
+
+
+def _case_curves(case: cv.Case, a: Analysis) -> np.ndarray:
+    """The probe curves of a stored case at the reference's times."""
+    return cv.interp_curves(RunDirectory(a.base / case.name).probes(), a.ref.t)
+
+
 def _scene_section(a: Analysis) -> list[str]:
     st, r = a.study, a.ref
     out = [f"## Scene `{st.scene}`", ""]
@@ -227,6 +261,7 @@ def _scene_section(a: Analysis) -> list[str]:
             f"{', '.join(f'{t:g}' for t in st.stress_times)} s; time-error estimate: the "
             "largest accumulated local error estimate at a probe (summary.json, adaptive "
             "runs).", "", table(head, _case_rows(a)), ""]
+    out += _check_section(a)
     missing = [_case_label(r["case"]) for r in a.rows if r["status"] == "not run"]
     if missing:
         out += [f"Cases of the study with no stored run, left out of the table "

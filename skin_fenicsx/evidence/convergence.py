@@ -515,6 +515,45 @@ def reference(study: Study, space: Ladder, tim: Ladder, alt: Ladder | None = Non
                      sv, se, sp, tr)
 
 
+@dataclass
+class CrossCheck:
+    """A second estimate of the reference from the alternative ladder alone (the levels
+    at the finer time setting): its curves, their spread between the orders used and the
+    formal one (K, per probe), and max over time of |reference − it| per probe."""
+    curves: np.ndarray
+    spread: np.ndarray
+    difference: np.ndarray
+    names: list
+
+
+def cross_check(study: Study, space: Ladder, tim: Ladder, alt: Ladder | None,
+                ref: Reference, p_space=None) -> CrossCheck | None:
+    """The reference again, from ``alt`` (``study.alt_space``) where its time setting is
+    the finer one: its last level plus its Richardson correction at the space orders of
+    the reference (``p_space``, default ``ref.p_space``; the formal order where those are
+    not numbers) plus the time error of its base level (the time ladder's extrapolated
+    limit minus that run).  It has fewer levels but a time correction of its own: where it
+    and the reference differ by more than their error estimates, the transfer of the
+    reference's time correction is what fails.  None when the alternative ladder's base
+    run is not closer to the time ladder's limit than the space ladder's."""
+    if alt is None or len(alt.curves) < 2:
+        return None
+    fs = study.formal_space
+    ctf, _, _ = _correction(tim.curves[-1], tim.curves[-2], _last_orders(tim, study.formal_time),
+                            tim.ratio, study.formal_time)
+    limit = tim.curves[-1] + ctf
+    base = alt.curves[0]
+    if np.nanmax(_peak(limit - base)) >= np.nanmax(_peak(limit - space.curves[0])):
+        return None
+    p = np.asarray(ref.p_space if p_space is None else p_space, dtype=float)
+    p = np.where(np.isfinite(p), p, fs)
+    fine, coarse = alt.curves[-1], alt.curves[-2]
+    corr = extrapolate(fine, coarse, p, alt.ratio) - fine
+    spread = _peak(corr - (extrapolate(fine, coarse, fs, alt.ratio) - fine))
+    curves = fine + corr + (limit - base)
+    return CrossCheck(curves, spread, _peak(ref.curves - curves), list(alt.names))
+
+
 def load_reference(scene: str, folder: Path | None = None) -> Reference:
     """The reference of ``scene`` as :mod:`~skin_fenicsx.evidence.accuracy_report` stores
     it (``docs/reference/<scene>_probes.csv`` and ``_stress.csv``): curves, their error
