@@ -14,7 +14,10 @@
 # epidermis / dermis / fat probes and 8.6 % in the stress measures, 48,672 dofs, 392 s
 # on `mpirun -n 2` (idle cores).  That is 5-20x closer than the paper's setting
 # (1.4 / 6.3 / 2.4 / 0.5 K, 11 %), but not within the 0.1 K and 2 % targets, which no
-# setting measured here reaches in the coupled scene (see docs/accuracy.md).
+# setting measured here reaches in the coupled scene (see docs/accuracy.md).  That
+# reference is itself uncertain by up to about 1 K in the epidermis and dermis (the
+# transfer of its time correction): against a second estimate from time-converged levels
+# the config is 0.017 / 0.10 / 0.41 / 0.066 K off.
 # mesh.degree: 2 was measured as an alternative (docs/performance.md, work precision): at
 # the same nodes it has 0.6-0.75x the probe error of degree 1 for 1.3-2.7x the time, and
 # it cannot lump the capacity; the lumped degree-1 setting here reaches the same dermis
