@@ -11,6 +11,7 @@ of ``alt_space`` under OUT/<scene>/.
 
 Usage:
     scripts/check_reference.py [--scene full] [--out conv_out] [--orders P P P P]
+                               [--runs RUN_DIR ...]
 """
 
 from __future__ import annotations
@@ -34,6 +35,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scene", default="full", choices=["full", "rigid_conductor"])
     ap.add_argument("--out", type=Path, default=ROOT / "conv_out")
     ap.add_argument("--orders", type=float, nargs="+", help="space order per probe")
+    ap.add_argument("--runs", type=Path, nargs="*", default=[],
+                    help="further run directories to compare (e.g. work-precision cases)")
     a = ap.parse_args(argv)
     st, base = cv.STUDIES[a.scene], a.out / a.scene
     ref = cv.load_reference(a.scene)
@@ -52,12 +55,12 @@ def main(argv=None) -> int:
                 [[k, e, s, d] for k, e, s, d in
                  zip(ref.labels, ref.error, check.spread, check.difference)]))
     rows = []
-    for case in st.cases:
-        run = RunDirectory(base / case.name)
+    for path in [base / c.name for c in st.cases] + list(a.runs):
+        run = RunDirectory(path)
         if not run.is_run() or run.summary().get("status") != "completed":
             continue
         vals = cv.interp_curves(run.probes(), ref.t)
-        rows.append([case.name, " / ".join(fmt(v) for v in np.nanmax(np.abs(
+        rows.append([path.name, " / ".join(fmt(v) for v in np.nanmax(np.abs(
             vals - ref.curves), axis=0)), " / ".join(fmt(v) for v in np.nanmax(np.abs(
                 vals - check.curves), axis=0))])
     print()
