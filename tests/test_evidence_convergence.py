@@ -76,20 +76,15 @@ def test_orders_and_reference_are_recovered(synthetic):
     assert a.check is None and np.all(a.ref.transfer == 0)  # no alternative ladder
 
 
-@pytest.mark.parametrize("growth", [0.0, 0.1])
-def test_the_transfer_error_of_the_time_correction_covers_a_level_dependent_time_error(
-        tmp_path, growth):
-    """The space ladder's time error grows by ``growth`` per level: the reference, which
-    carries level 0's time error to level 2 (and extrapolates in space through it), is
-    off by about (2 + 1/3) · growth · τ; its transfer error, which the alternative ladder
-    (time-converged on levels 0 and 1) measures, covers it within a fifth, and with errors
-    that add both are zero.  The missing case is listed, not tabled."""
-    st = cv.Study("scene", tuple(cv.Case("G1", k, "bdf2", 0.5) for k in range(3)),
+def _level_dependent(tmp_path, growth):
+    """A study whose space ladder's time error grows by ``growth`` per level, with an
+    alternative ladder that is time-converged on levels 0 and 1; its analysis."""
+    st = cv.Study("full", tuple(cv.Case("G1", k, "bdf2", 0.5) for k in range(3)),
                   tuple(cv.Case("G1", 0, "bdf2", dt) for dt in (0.5, 0.25, 0.125)),
                   (cv.Case("P", 0, "be", 0.5),),
                   alt_space=tuple(cv.Case("G1", k, "bdf2", tol_T=0.01) for k in range(2)),
                   stress_times=(25.0,), time_ratio=2.0, formal_time=2.0)
-    out = tmp_path / "scene"
+    out = tmp_path / "full"
 
     def curve(level, dt):
         return exact(T) + 0.8 * 4.0 ** -level * space_error(T) + \
@@ -99,7 +94,18 @@ def test_the_transfer_error_of_the_time_correction_covers_a_level_dependent_time
         write_run(out / c.name, T, curve(c.level, c.dt), snapshots=snap(1.0, 0.5))
     for c in st.alt_space:
         write_run(out / c.name, T, curve(c.level, 0.0), snapshots=snap(1.0, 0.5))
-    a = accuracy_report.analyse(st, base=tmp_path)
+    return st, accuracy_report.analyse(st, base=tmp_path)
+
+
+@pytest.mark.parametrize("growth", [0.0, 0.1])
+def test_the_transfer_error_of_the_time_correction_covers_a_level_dependent_time_error(
+        tmp_path, growth):
+    """The space ladder's time error grows by ``growth`` per level: the reference, which
+    carries level 0's time error to level 2 (and extrapolates in space through it), is
+    off by about (2 + 1/3) · growth · τ; its transfer error, which the alternative ladder
+    (time-converged on levels 0 and 1) measures, covers it within a fifth, and with errors
+    that add both are zero.  The missing case is listed, not tabled."""
+    _, a = _level_dependent(tmp_path, growth)
     off = np.max(np.abs(a.ref.curves - exact(T)), axis=0)
     tau = np.max(np.abs(3.0 * 0.25 * time_error(T)), axis=0)
     assert off == pytest.approx(7 / 3 * growth * tau, rel=0.2, abs=1e-9)
@@ -114,6 +120,30 @@ def test_the_transfer_error_of_the_time_correction_covers_a_level_dependent_time
     assert "### Check of the reference" in block
     assert "no stored run" in block and "P level 0, BE, Δt 0.5 s." in block
     assert "| P level 0" not in block
+
+
+def test_check_reference_prints_the_reference_against_its_second_estimate(
+        tmp_path, monkeypatch, capsys):
+    """scripts/check_reference.py on stored runs and a stored reference: the difference of
+    the two estimates per probe, and each stored run against both (the exact one, written
+    as a further run, is off the check by nothing at order 2)."""
+    import importlib.util
+    st, a = _level_dependent(tmp_path, 0.1)
+    write_run(tmp_path / "exact", T, exact(T))
+    monkeypatch.setitem(cv.STUDIES, "full", st)
+    monkeypatch.setattr(cv, "load_reference", lambda scene: a.ref)
+    spec = importlib.util.spec_from_file_location("check_reference",
+                                                  ROOT / "scripts" / "check_reference.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--out", str(tmp_path), "--orders", "2", "2", "2", "2",
+                     "--runs", str(tmp_path / "exact")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    row = next(x for x in lines if x.startswith("| exact |"))
+    against_check = [float(v) for v in row.split("|")[3].split("/")]
+    assert max(against_check) < 1e-9
+    diff = [float(x.split("|")[4]) for x in lines[2:6]]
+    assert diff == pytest.approx(np.max(np.abs(a.ref.curves - exact(T)), axis=0), rel=1e-3)
 
 
 def test_case_error_is_the_offset_and_the_report_is_written(synthetic, tmp_path):
