@@ -26,7 +26,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import convergence as cv  # noqa: E402
-from skin_fenicsx.evidence.report import fmt, table  # noqa: E402
+from skin_fenicsx.evidence.accuracy_report import probe_errors  # noqa: E402
+from skin_fenicsx.evidence.report import table  # noqa: E402
 from skin_fenicsx.rundir import RunDirectory  # noqa: E402
 
 
@@ -60,9 +61,8 @@ def main(argv=None) -> int:
         if not run.is_run() or run.summary().get("status") != "completed":
             continue
         vals = cv.interp_curves(run.probes(), ref.t)
-        rows.append([path.name, " / ".join(fmt(v) for v in np.nanmax(np.abs(
-            vals - ref.curves), axis=0)), " / ".join(fmt(v) for v in np.nanmax(np.abs(
-                vals - check.curves), axis=0))])
+        rows.append([path.name, probe_errors(vals, ref.curves),
+                     probe_errors(vals, check.curves)])
     print()
     print(table(["case", "against the reference K", "against the check K"], rows))
     return 0

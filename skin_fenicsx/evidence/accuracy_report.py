@@ -201,17 +201,16 @@ def _check_section(a: Analysis) -> list[str]:
            table(["probe", "reference error K", "check spread K", "|reference − check| K",
                   "within both estimates"], rows), ""]
     for row in (x for x in a.rows if x["case"].config and x["status"] == "completed"):
-        vals = _case_curves(row["case"], a)
+        vals = cv.interp_curves(RunDirectory(a.base / row["case"].name).probes(), r.t)
         out += [f"{_case_label(row['case'])} against the check: "
-                + " / ".join(fmt(v) for v in np.nanmax(np.abs(vals - c.curves), axis=0))
-                + " K (against the reference: "
+                + probe_errors(vals, c.curves) + " K (against the reference: "
                 + " / ".join(fmt(v) for v in row["probe"]) + " K).", ""]
     return out
 
 
-def _case_curves(case: cv.Case, a: Analysis) -> np.ndarray:
-    """The probe curves of a stored case at the reference's times."""
-    return cv.interp_curves(RunDirectory(a.base / case.name).probes(), a.ref.t)
+def probe_errors(vals: np.ndarray, curves: np.ndarray) -> str:
+    """Max over time of |vals − curves| per probe, as "a / b / c / d" (K)."""
+    return " / ".join(fmt(v) for v in np.nanmax(np.abs(vals - curves), axis=0))
 
 
 def _scene_section(a: Analysis) -> list[str]:
