@@ -10,16 +10,14 @@
 # patch edge (17 at growth 1.25): with them the 90 °C shock of docs/stability.md stays
 # within 0.1 K of the data at every time step, where a first outer cell of 0.127 mm
 # (14 cells) undershoots 37 °C by 3.2 K.  Measured against the extrapolated reference
-# (docs/accuracy.md): 0.07 / 0.61 / 0.47 / 0.08 K at the stratum corneum / viable
-# epidermis / dermis / fat probes and 8.6 % in the stress measures, 48,672 dofs, 392 s
-# on `mpirun -n 2` (idle cores).  That is 5-20x closer than the paper's setting
-# (1.4 / 6.3 / 2.4 / 0.5 K, 11 %), but not within the 0.1 K and 2 % targets, which no
-# setting measured here reaches in the coupled scene (see docs/accuracy.md).  That
-# reference is itself uncertain by up to about 1 K in the epidermis and dermis (the
-# transfer of its time correction): against a second estimate from time-converged levels
-# the config is 0.017 / 0.10 / 0.41 / 0.066 K off.
+# (docs/accuracy.md): 0.024 / 0.13 / 0.20 / 0.065 K at the stratum corneum / viable
+# epidermis / dermis / fat probes and 8.6 % in the stress measures (the punch force),
+# 48,672 dofs, 392 s on `mpirun -n 2` (idle cores).  That is 7-60x closer than the
+# paper's setting (1.4 / 5.7 / 2.1 / 0.48 K, 11 %), but not within the 0.1 K and 2 %
+# targets, which no setting measured here reaches in the coupled scene (see
+# docs/accuracy.md).
 # mesh.degree: 2 was measured as an alternative (docs/performance.md, work precision): at
-# the same nodes it has 0.6-0.75x the probe error of degree 1 for 1.3-2.7x the time, and
+# the same nodes it has about 0.6x the probe error of degree 1 for 1.3-2.7x the time, and
 # it cannot lump the capacity; the lumped degree-1 setting here reaches the same dermis
 # error more cheaply.
 name: full_accurate

@@ -20,7 +20,7 @@
 # The linear solves are GMRES on hypre AMG (solver.blocks: amg), cheaper than MUMPS at
 # this size (docs/accuracy.md, the level-2 run of the ladder).
 # mesh.degree: 2 was measured as an alternative (docs/performance.md, work precision): at
-# the same nodes it has 0.6-0.75x the probe error of degree 1 for 1.3-2.7x the time, and
+# the same nodes it has about 0.6x the probe error of degree 1 for 1.3-2.7x the time, and
 # it cannot lump the capacity.
 name: rigid_conductor_accurate
 layers:
