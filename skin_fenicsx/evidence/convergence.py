@@ -531,10 +531,11 @@ def cross_check(study: Study, space: Ladder, tim: Ladder, alt: Ladder | None,
     """The reference again, from ``alt`` (``study.alt_space``) where its time setting is
     the finer one: its last level plus its Richardson correction at the space orders of
     the reference (``p_space``, default ``ref.p_space``; the formal order where those are
-    not numbers) plus the time error of its base level (the time ladder's extrapolated
-    limit minus that run).  It has fewer levels but a time correction of its own: where it
-    and the reference differ by more than their error estimates, the transfer of the
-    reference's time correction is what fails.  None when the alternative ladder's base
+    not usable, with the whole last difference as the spread) plus the time error of its
+    base level (the time ladder's extrapolated limit minus that run).  It has fewer
+    levels but a time correction of its own: where it and the reference differ by more
+    than their error estimates, the transfer of the reference's time correction is what
+    fails.  None when the alternative ladder's base
     run is not closer to the time ladder's limit than the space ladder's."""
     if alt is None or len(alt.curves) < 2:
         return None
@@ -546,12 +547,9 @@ def cross_check(study: Study, space: Ladder, tim: Ladder, alt: Ladder | None,
     if np.nanmax(_peak(limit - base)) >= np.nanmax(_peak(limit - space.curves[0])):
         return None
     p = np.asarray(ref.p_space if p_space is None else p_space, dtype=float)
-    p = np.where(np.isfinite(p), p, fs)
-    fine, coarse = alt.curves[-1], alt.curves[-2]
-    corr = extrapolate(fine, coarse, p, alt.ratio) - fine
-    spread = _peak(corr - (extrapolate(fine, coarse, fs, alt.ratio) - fine))
-    curves = fine + corr + (limit - base)
-    return CrossCheck(curves, spread, _peak(ref.curves - curves), list(alt.names))
+    corr, spread, _ = _correction(alt.curves[-1], alt.curves[-2], p, alt.ratio, fs)
+    curves = alt.curves[-1] + corr + (limit - base)
+    return CrossCheck(curves, _peak(spread), _peak(ref.curves - curves), list(alt.names))
 
 
 def load_reference(scene: str, folder: Path | None = None) -> Reference:
