@@ -77,6 +77,8 @@ def splice(doc: Path, block: str, begin: str, end: str, new_file: str) -> None:
     if begin in text:
         pre, rest = text.split(begin, 1)
         post = rest.split(end, 1)[1] if end in rest else "\n"
-        doc.write_text(pre + block + post)
+        # the block ends with its marker and a newline, the kept text starts with one
+        doc.write_text(pre + block.rstrip("\n") + (post if post.startswith("\n") else
+                                                   "\n" + post))
     else:
         doc.write_text(new_file)
