@@ -239,3 +239,42 @@ def test_a_shipped_config_case_takes_only_its_vertex_layers():
     assert accuracy_report._case_label(top) == (
         "`configs/accurate/full.yaml`, vertex rule in stratum corneum and viable epidermis")
     assert top in cv.STUDIES["full"].configs
+
+
+def test_a_shipped_config_case_with_overrides_ends_at_its_time():
+    """A stress case of a shipped config runs the file with its ``sets`` and ends at
+    ``t_end``, with fields there only; its folder names the end time and the tag."""
+    c = cv.Case("config", config="configs/accurate/full.yaml", t_end=12.5,
+                sets=("mesh.outer_cells=28", "mesh.outer_progression=1.118"), tag="outer28")
+    assert c.overrides((12.5, 25.0)) == ["mesh.outer_cells=28", "mesh.outer_progression=1.118",
+                                         "time.t_end=12.5", "output.fields_at=[12.5]"]
+    assert c.name == "accurate_full_to12.5_outer28"
+    assert accuracy_report._case_label(c) == (
+        "`configs/accurate/full.yaml`, mesh.outer_cells=28, mesh.outer_progression=1.118, "
+        "to 12.5 s")
+    names = [s.name for s in cv.STUDIES["full"].stress_cases]
+    assert "accurate_full_to12.5" in names and len(set(names)) == len(names) >= 2
+    assert not set(names) & {x.name for x in cv.STUDIES["full"].cases}
+
+
+def test_stress_cases_are_reported_by_their_signed_stress_errors(synthetic, tmp_path):
+    """A stress case 5 % too stiff in the force and 2 % low in the mean stress is
+    reported so, in its own table and not among the configurations; an unrun one is
+    listed as missing."""
+    import dataclasses
+
+    st, base, _, _ = synthetic
+    cases = (cv.Case("config", config="s.yaml", t_end=25.0, sets=("mesh.outer_cells=9",),
+                     tag="o9"),
+             cv.Case("config", config="s.yaml", t_end=25.0, tag="unrun"))
+    st = dataclasses.replace(st, stress_cases=cases)
+    t = T[T <= 25.0]
+    write_run(base / "scene" / cases[0].name, t, exact(t), snapshots=snap(1.05, 0.49))
+    a = accuracy_report.analyse(st, base)
+    text = "\n".join(accuracy_report._scene_section(a))
+    section = text.split("### Which cells carry the stress error", 1)[1]
+    row = next(x for x in section.splitlines() if "mesh.outer_cells=9" in x).split("|")
+    assert [c.strip() for c in row[6:10]] == ["1.05", "+5 %", "0.49", "-2 %"]
+    assert "mesh.outer_cells=9" not in text.split("### Error of each configuration")[1] \
+        .split("### Which cells")[0]
+    assert "`s.yaml`, to 25 s" in text.split("no stored run")[1]

@@ -4,7 +4,7 @@ study (:mod:`skin_fenicsx.evidence.convergence`)."""
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +41,7 @@ class Analysis:
     rows: list  # one dict per case
     alt: cv.Ladder | None = None  # the levels at the other time setting
     check: cv.CrossCheck | None = None  # the reference again, from ``alt``
+    stress_rows: list = field(default_factory=list)  # one dict per stress case
 
 
 def _info(run_dir: Path) -> dict:
@@ -72,7 +73,8 @@ def analyse(study: cv.Study, base: Path) -> Analysis:
         d = out / case.name
         rows.append(dict(case=case, **_info(d), **cv.case_error(d, ref)))
     return Analysis(study, out, space, tim, ref, rows, alt,
-                    cv.cross_check(study, space, tim, alt, ref))
+                    cv.cross_check(study, space, tim, alt, ref),
+                    [dict(case=c, **_info(out / c.name)) for c in study.stress_cases])
 
 
 def write_reference(a: Analysis, folder: Path) -> list[Path]:
@@ -138,7 +140,8 @@ def _case_label(case: cv.Case) -> str:
     vl = (", vertex rule in " + " and ".join(n.replace("_", " ") for n in case.vertex_layers)
           if case.vertex_layers else "")
     if case.config:
-        return f"`{case.config}`{vl}"
+        return f"`{case.config}`{vl}" + "".join(f", {s}" for s in case.sets) + \
+            (f", to {case.t_end:g} s" if case.t_end != 50.0 else "")
     step = f"tol_T {case.tol_T:g} K" if case.tol_T is not None else f"Δt {case.dt:g} s"
     return f"{case.mesh} level {case.level}, {case.scheme.upper()}, {step}" + \
         (", lumped capacity" if case.lumped else "") + \
@@ -208,6 +211,34 @@ def _check_section(a: Analysis) -> list[str]:
     return out
 
 
+def _stress_case_section(a: Analysis) -> list[str]:
+    """The stress cases of the study (``Study.stress_cases``): their stress measures at
+    the first stress time, and their signed relative errors against the reference."""
+    t, r = a.study.stress_times[0], a.ref
+    done = [x for x in a.stress_rows if x["status"] == "completed"]
+    if not done or not any(k[1] == t for k in r.stress):
+        return []
+    head, rows = ["case", "code", "ranks", "dofs", "wall s"], []
+    for key in cv.STRESS_KEYS:
+        head += [f"{cv.STRESS_KEYS[key]}", "error"]
+    for x in done:
+        vals = cv.stress_values(RunDirectory(a.base / x["case"].name), (t,))
+        row = [_case_label(x["case"]), x.get("rev"), x.get("ranks"), x.get("dofs"),
+               x.get("wall")]
+        for key in cv.STRESS_KEYS:
+            v, ref = vals.get((key, t)), r.stress.get((key, t))
+            row += [fmt(v, 4), f"{100 * (v / ref - 1):+.2g} %" if v is not None and ref
+                    else None]
+        rows.append(row)
+    refs = "; ".join(f"{cv.STRESS_KEYS[k]} {fmt(r.stress[(k, t)], 4)} "
+                     f"(± {100 * r.stress_error[(k, t)]:.2g} %)"
+                     for k in cv.STRESS_KEYS if (k, t) in r.stress)
+    return ["### Which cells carry the stress error", "",
+            f"The stress measures at t = {t:g} s of runs that end there, against the "
+            f"reference ({refs}); error signed, positive where the run's value is larger.", "",
+            table(head, rows), ""]
+
+
 def probe_errors(vals: np.ndarray, curves: np.ndarray) -> str:
     """Max over time of |vals − curves| per probe, as "a / b / c / d" (K)."""
     return " / ".join(fmt(v) for v in np.nanmax(np.abs(vals - curves), axis=0))
@@ -261,7 +292,9 @@ def _scene_section(a: Analysis) -> list[str]:
             "largest accumulated local error estimate at a probe (summary.json, adaptive "
             "runs).", "", table(head, _case_rows(a)), ""]
     out += _check_section(a)
-    missing = [_case_label(r["case"]) for r in a.rows if r["status"] == "not run"]
+    out += _stress_case_section(a)
+    missing = [_case_label(r["case"]) for r in (*a.rows, *a.stress_rows)
+               if r["status"] == "not run"]
     if missing:
         out += [f"Cases of the study with no stored run, left out of the table "
                 f"(`scripts/convergence.py --scene {st.scene}` runs them): "

@@ -97,16 +97,19 @@ class Case:
     amg: bool = False  # one-field scenes: GMRES on hypre AMG instead of the direct solver
     mumps: bool = False  # solver.linear: mumps, whatever `auto` would take
     vertex_layers: tuple = ()  # physics.vertex_layers: the vertex rule in these layers only
+    sets: tuple = ()  # a shipped config's case: further ``--set`` overrides ("key=value")
+    tag: str = ""  # names the ``sets`` in the case's folder
 
     @property
     def name(self) -> str:
         """The folder name of the case."""
         vl = ("_v" + "-".join("".join(w[0] for w in n.split("_")) for n in self.vertex_layers)
               if self.vertex_layers else "")
-        if self.config:
-            return f"accurate_{Path(self.config).stem}{vl}"
-        step = f"tol{self.tol_T:g}" if self.tol_T is not None else f"dt{self.dt:g}"
         end = "" if self.t_end == 50.0 else f"_to{self.t_end:g}"
+        if self.config:
+            return f"accurate_{Path(self.config).stem}{vl}{end}" + \
+                (f"_{self.tag}" if self.tag else "")
+        step = f"tol{self.tol_T:g}" if self.tol_T is not None else f"dt{self.dt:g}"
         return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}" + \
             ("_lumped" if self.lumped else "") + ("_vertex" if self.heat == "vertex" else "") + \
             ("_kuhn" if self.kuhn else "") + ("_deg2" if self.degree == 2 else "") + \
@@ -116,11 +119,17 @@ class Case:
         return (["physics.vertex_layers=[" + ", ".join(self.vertex_layers) + "]"]
                 if self.vertex_layers else [])
 
+    def _fields_at_override(self, stress_times) -> list[str]:
+        times = [t for t in stress_times if t <= self.t_end] or [self.t_end]
+        return ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
+
     def overrides(self, stress_times) -> list[str]:
-        """The ``--set`` arguments of the case (a shipped config: only its vertex layers,
-        if the case names them)."""
+        """The ``--set`` arguments of the case (a shipped config: only its vertex layers
+        and ``sets``, if the case names them, and its end time if not 50 s)."""
         if self.config:
-            return self._vertex_layers_override()
+            end = ([f"time.t_end={self.t_end:g}", *self._fields_at_override(stress_times)]
+                   if self.t_end != 50.0 else [])
+            return self._vertex_layers_override() + list(self.sets) + end
         out = []
         if self.mesh in BASES:
             m = dict(BASES[self.mesh])
@@ -134,7 +143,6 @@ class Case:
                     "time.dt_initial=0.01"]
         else:
             out += [f"time.dt_max={self.dt:g}", f"time.dt_initial={self.dt:g}"]
-        times = [t for t in stress_times if t <= self.t_end] or [self.t_end]
         out += ["physics.lumped_capacity=true"] if self.lumped else []
         out += [f"physics.heat_quadrature={self.heat}"] if self.heat != "gauss" else []
         out += ["mesh.cell_type=tetrahedron", "mesh.tetrahedra=kuhn"] if self.kuhn else []
@@ -142,7 +150,7 @@ class Case:
         out += ["solver.linear=fieldsplit", "solver.blocks=amg"] if self.amg else []
         out += ["solver.linear=mumps"] if self.mumps else []
         out += self._vertex_layers_override()
-        return out + ["output.fields_at=[" + ", ".join(f"{t:g}" for t in times) + "]"]
+        return out + self._fields_at_override(stress_times)
 
 
 @dataclass(frozen=True)
@@ -159,6 +167,9 @@ class Study:
     time: tuple
     configs: tuple = ()  # further Cases whose error is reported
     alt_space: tuple = ()
+    # further Cases that end at the first stress time and are compared by their stress
+    # measures only: which cells carry the stress error
+    stress_cases: tuple = ()
     stress_times: tuple = (12.5, 25.0)
     time_ratio: float = 10.0
     grid_dt: float = 0.5
@@ -210,6 +221,22 @@ def _accurate_top_vertex(scene: str) -> tuple:
     return (Case("config", config=f"configs/accurate/{scene}.yaml", vertex_layers=TOP_LAYERS),)
 
 
+def _stress_variants(scene: str) -> tuple:
+    """The shipped accurate config to the first stress time (12.5 s), as shipped and with
+    one group of its cells refined at a time: the stratum corneum (two cells through it),
+    the patch edge (cells shrinking towards it at ratio 0.7), the patch (16 cells across
+    it), the far field (outer cells growing at 1.15 instead of 1.25, coarser at the patch
+    edge), everything outside the patch (28 outer cells at 1.25^(1/2))."""
+    cfg = f"configs/accurate/{scene}.yaml"
+    variants = (("", ()), ("sc2", ("layers.stratum_corneum.cells=2",)),
+                ("pp0.7", ("mesh.patch_progression=0.7",)),
+                ("patch16", ("mesh.patch_cells=16",)),
+                ("growth1.15", ("mesh.outer_progression=1.15",)),
+                ("outer28", ("mesh.outer_cells=28", "mesh.outer_progression=1.118")))
+    return tuple(Case("config", config=cfg, t_end=12.5, sets=s, tag=tag)
+                 for tag, s in variants)
+
+
 #: the flat top layers, where the Gauss rule breaks the maximum principle (docs/stability.md)
 TOP_LAYERS = ("stratum_corneum", "viable_epidermis")
 
@@ -249,7 +276,8 @@ STUDIES = {
                   (Case("G1", 0, "bdf2", 0.5),) + _configs("full", search=False)
                   + _vertex_cases((0,), (0, 1)) + _top_vertex_cases(False)
                   + _accurate_top_vertex("full"),
-                  alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,))),
+                  alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,)),
+                  stress_cases=_stress_variants("full")),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
     # (level 2 with GMRES on AMG: MUMPS took 2710 s for it on one rank)
     "rigid_conductor": Study("rigid_conductor",
@@ -319,7 +347,7 @@ def run_case(study: Study, case: Case, base: Path, ranks: int, force: bool = Fal
 def run_study(study: Study, base: Path, ranks: int, force: bool = False) -> Path:
     """Run every case of a study that is not stored; return ``base/<scene>``."""
     out = Path(base) / study.scene
-    for case in study.cases:
+    for case in (*study.cases, *study.stress_cases):
         run_case(study, case, out, ranks, force)
     return out
 
