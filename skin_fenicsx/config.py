@@ -203,6 +203,12 @@ class MeshSpec:
     outer_progression: float = param(1.0, check=Check(lambda v: 0.5 <= v <= 2.0,
                                                       "must lie in [0.5, 2]"),
                                      help="geometric growth of outer cells away from the patch")
+    outer_max_cell: float | None = param(
+        None, unit="mm", check=POSITIVE,
+        resolves="none: the outer cells grow at outer_progression up to the lateral faces",
+        help="largest outer cell at level 0: the growth stops at this size and the outer "
+             "cells beyond are uniform, outer_cells in all (box grid; refine halves both "
+             "parts, so the levels stay nested)")
     patch_progression: float = param(1.0, check=Check(lambda v: 0.2 <= v <= 1.0,
                                                       "must lie in [0.2, 1]"),
                                      help="ratio of consecutive cells across the patch, from "
@@ -785,14 +791,23 @@ def _mesh_file(c: SimpleNamespace):
 
 
 def _mesh_grading(c: SimpleNamespace):
-    """`mesh.patch_progression` other than 1 needs the box grid: hexahedra or Kuhn
-    tetrahedra (the extruded tetrahedral mesh is sized by a distance field and has no
-    graded lines)."""
-    if c.mesh.patch_progression != 1.0 and c.mesh.cell_type != "hexahedron" \
-            and c.mesh.tetrahedra != "kuhn":
-        _rule_fail(c, "mesh.patch_progression", c.mesh.patch_progression,
-                   "grading across the patch needs mesh.cell_type: hexahedron or "
-                   "mesh.tetrahedra: kuhn")
+    """`mesh.patch_progression` other than 1 and `mesh.outer_max_cell` need the box grid:
+    hexahedra or Kuhn tetrahedra (the extruded tetrahedral mesh is sized by a distance
+    field and has no graded lines); `mesh.outer_max_cell` must not be below the uniform
+    outer spacing (`mesh.length` − `indenter.half_width`) / `mesh.outer_cells`."""
+    m = c.mesh
+    box = m.cell_type == "hexahedron" or m.tetrahedra == "kuhn"
+    for key, value, off in (("patch_progression", m.patch_progression, 1.0),
+                            ("outer_max_cell", m.outer_max_cell, None)):
+        if value != off and not box:
+            _rule_fail(c, f"mesh.{key}", value, "graded lines need mesh.cell_type: "
+                       "hexahedron or mesh.tetrahedra: kuhn")
+    if m.outer_max_cell is not None:
+        extent = max(m.length, m.width) - c.indenter.half_width
+        if m.outer_max_cell * m.outer_cells < extent * (1 - 1e-9):
+            _rule_fail(c, "mesh.outer_max_cell", m.outer_max_cell,
+                       f"{m.outer_cells} outer cells of at most {m.outer_max_cell:g} mm do not "
+                       f"span the {extent:g} mm from the patch edge to the lateral face")
 
 
 def _indenter(c: SimpleNamespace):

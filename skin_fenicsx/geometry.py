@@ -56,6 +56,7 @@ class BlockSpec:
     outer_cells: int = 22
     outer_progression: float = 1.0
     patch_progression: float = 1.0  # ratio of consecutive patch cells, centre to edge
+    outer_max_cell: float | None = None  # mm: the outer growth stops at this cell size
     cell_type: str = "hexahedron"
     refine: int = 0  # nested level k: every cell count times 2^k
     tetrahedra: str = "extruded"  # extruded | kuhn (cell_type tetrahedron only)
@@ -98,8 +99,8 @@ def block_spec_from_config(cfg) -> BlockSpec:
                      length=m.length, width=m.width, patch=cfg.indenter.half_width,
                      patch_cells=m.patch_cells, outer_cells=m.outer_cells,
                      outer_progression=m.outer_progression,
-                     patch_progression=m.patch_progression, cell_type=m.cell_type,
-                     refine=m.refine, tetrahedra=m.tetrahedra)
+                     patch_progression=m.patch_progression, outer_max_cell=m.outer_max_cell,
+                     cell_type=m.cell_type, refine=m.refine, tetrahedra=m.tetrahedra)
 
 
 def _outer_cells(spec: BlockSpec, extent: float) -> int:
@@ -109,25 +110,52 @@ def _outer_cells(spec: BlockSpec, extent: float) -> int:
     return max(1, round(spec.outer_cells * (extent - spec.patch) / (spec.length - spec.patch)))
 
 
+def outer_segments(spec: BlockSpec, extent: float) -> list[tuple[float, int, float]]:
+    """The outer part of an edge of length ``extent`` at level 0, as (length, cells,
+    growth) segments from the patch edge outwards.
+
+    One geometric segment; with ``outer_max_cell`` and cells that would grow beyond it, a
+    geometric segment of m cells h r^i (i < m) and a uniform one of n − m cells h r^m, with
+    the largest m whose uniform cell is at most ``outer_max_cell``.
+    """
+    n, r, cap = _outer_cells(spec, extent), spec.outer_progression, spec.outer_max_cell
+    E = extent - spec.patch
+    if cap is None or r <= 1.0 or E * (r - 1) / (r ** n - 1) * r ** (n - 1) <= cap:
+        return [(E, n, r)]
+    for m in range(n - 1, -1, -1):
+        h = E / ((r ** m - 1) / (r - 1) + (n - m) * r ** m)
+        if h * r ** m <= cap * (1 + 1e-12):
+            graded = h * (r ** m - 1) / (r - 1)
+            return ([(graded, m, r)] if m else []) + [(E - graded, n - m, 1.0)]
+    raise ValueError(f"mesh.outer_max_cell = {cap:g}: {n} cells of at most that size do not "
+                     f"span the {E:g} mm outside the patch")
+
+
 def _top_face(geo, spec: BlockSpec, hex_mesh: bool):
-    """The top face as 2 x 2 transfinite surfaces; returns (corner points, surfaces)."""
+    """The top face as transfinite surfaces, 2 x 2 (3 x 3 with a uniform outer segment);
+    returns (corner points, surfaces)."""
     H, L, W, a = spec.height, spec.length, spec.width, spec.patch
-    xs, ys = (0.0, a, L), (0.0, a, W)
-    pts = {(i, j): geo.addPoint(xs[i], ys[j], H) for i in range(3) for j in range(3)}
     k = spec.factor
-    nx = (k * spec.patch_cells, k * _outer_cells(spec, L))
-    ny = (k * spec.patch_cells, k * _outer_cells(spec, W))
-    ratio = (spec.patch_ratio, spec.progression)  # inside the patch, outside it
+    # per axis: the line ends and (cells, growth) per line, at this level (growth r^(1/k))
+    axes = []
+    for extent in (L, W):
+        segs = [(a, k * spec.patch_cells, spec.patch_ratio)] + \
+            [(s, k * n, g ** (1.0 / k)) for s, n, g in outer_segments(spec, extent)]
+        axes.append((np.concatenate([[0.0], np.cumsum([s[0] for s in segs])]),
+                     [s[1:] for s in segs]))
+        axes[-1][0][-1] = extent  # exactly on the lateral face
+    (xs, cx), (ys, cy) = axes
+    pts = {(i, j): geo.addPoint(xs[i], ys[j], H) for i in range(len(xs)) for j in range(len(ys))}
     lines = {}
-    for j in range(3):  # lines along x, oriented away from the centre
-        for i in range(2):
-            lines[("x", i, j)] = (geo.addLine(pts[(i, j)], pts[(i + 1, j)]), nx[i], ratio[i])
-    for i in range(3):  # lines along y
-        for j in range(2):
-            lines[("y", i, j)] = (geo.addLine(pts[(i, j)], pts[(i, j + 1)]), ny[j], ratio[j])
+    for j in range(len(ys)):  # lines along x, oriented away from the centre
+        for i in range(len(cx)):
+            lines[("x", i, j)] = (geo.addLine(pts[(i, j)], pts[(i + 1, j)]), *cx[i])
+    for i in range(len(xs)):  # lines along y
+        for j in range(len(cy)):
+            lines[("y", i, j)] = (geo.addLine(pts[(i, j)], pts[(i, j + 1)]), *cy[j])
     surfaces = []
-    for i in range(2):
-        for j in range(2):
+    for i in range(len(cx)):
+        for j in range(len(cy)):
             bottom, right = lines[("x", i, j)][0], lines[("y", i + 1, j)][0]
             top, left = lines[("x", i, j + 1)][0], lines[("y", i, j)][0]
             loop = geo.addCurveLoop([bottom, right, -top, -left])

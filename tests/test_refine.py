@@ -23,11 +23,15 @@ def _level(cfg, k):
     return geo, x
 
 
-@pytest.mark.parametrize("width, patch", [(12.0, 1.0), (9.0, 1.0), (12.0, 0.6)])
-def test_levels_are_nested_and_multiply_every_count(width, patch):
-    """Square and oblong (y outer cells rounded); uniform and graded across the patch."""
+@pytest.mark.parametrize("width, patch, cap", [(12.0, 1.0, None), (9.0, 1.0, None),
+                                               (12.0, 0.6, None), (12.0, 1.0, 3.0),
+                                               (9.0, 1.0, 3.0)])
+def test_levels_are_nested_and_multiply_every_count(width, patch, cap):
+    """Square and oblong (y outer cells rounded); uniform and graded across the patch;
+    outer growth stopped at a largest cell."""
     cfg = coarse(load_config(CONFIGS / "demo.yaml"), width=width)  # graded 1.3 in-plane
-    cfg = replace(cfg, mesh=replace(cfg.mesh, patch_cells=3, patch_progression=patch))
+    cfg = replace(cfg, mesh=replace(cfg.mesh, patch_cells=3, patch_progression=patch,
+                                    outer_max_cell=cap))
     (g0, x0), (g1, x1) = _level(cfg, 0), _level(cfg, 1)
     dist, _ = cKDTree(x1).query(x0)
     # gmsh places nodes to about 1e-8 mm of round-off; cells are 0.01 mm thick at least
@@ -61,6 +65,36 @@ def test_patch_grading_shrinks_cells_towards_the_punch_edge():
     xs = np.unique(np.round(x[x[:, 0] <= a + 1e-9, 0], 7))
     h = np.diff(xs)
     assert len(h) == 4 and np.allclose(h[1:] / h[:-1], 0.5) and np.isclose(xs[-1], a)
+
+
+@pytest.mark.parametrize("cap", [3.0, 2.75])
+def test_outer_growth_stops_at_the_largest_cell(cap):
+    """``mesh.outer_max_cell``: the outer cells grow at outer_progression up to at most
+    that size, then stay uniform to the lateral face, outer_cells in all; at the uniform
+    spacing every outer cell is that size."""
+    cfg = coarse(load_config(CONFIGS / "demo.yaml"))  # 4 outer cells at 1.3 over 11 mm
+    free = np.diff(np.unique(np.round(_level(cfg, 0)[1][:, 0], 7)))[cfg.mesh.patch_cells:]
+    cfg = replace(cfg, mesh=replace(cfg.mesh, outer_max_cell=cap))
+    _, x = _level(cfg, 0)
+    a, L = cfg.indenter.half_width, cfg.mesh.length
+    h = np.diff(np.unique(np.round(x[x[:, 0] >= a - 1e-9, 0], 7)))
+    assert len(h) == 4 and np.isclose(h.sum(), L - a)
+    assert free.max() > cap and h.max() <= cap + 1e-6  # the cap acts
+    # one graded cell, then three uniform ones 1.3 times wider; or all uniform
+    tail = h[1:] if cap > 2.75 else h
+    assert np.allclose(tail, tail[0], rtol=1e-6)
+    assert np.isclose(h[1] / h[0], 1.3 if cap > 2.75 else 1.0, rtol=1e-6)
+
+
+def test_outer_max_cell_is_checked():
+    """Too small for outer_cells to reach the lateral face, or on the extruded
+    tetrahedra: an error that names the key and the value."""
+    with pytest.raises(ConfigError, match="mesh.outer_max_cell.*0.4.*do not span"):
+        config_from_dict({"mesh": {"outer_cells": 20, "outer_max_cell": 0.4}})
+    with pytest.raises(ConfigError, match="mesh.outer_max_cell.*hexahedron"):
+        config_from_dict({"mesh": {"outer_max_cell": 1.0, "cell_type": "tetrahedron"}})
+    assert config_from_dict({"mesh": {"outer_cells": 20, "outer_max_cell": 0.6}}) \
+        .mesh.outer_max_cell == 0.6
 
 
 def test_patch_grading_is_checked():

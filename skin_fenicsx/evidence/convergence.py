@@ -226,13 +226,16 @@ def _stress_variants(scene: str) -> tuple:
     one group of its cells refined at a time: the stratum corneum (two cells through it),
     the patch edge (cells shrinking towards it at ratio 0.7), the patch (16 cells across
     it), the far field (outer cells growing at 1.15 instead of 1.25, coarser at the patch
-    edge), everything outside the patch (28 outer cells at 1.25^(1/2))."""
+    edge), everything outside the patch (28 outer cells at 1.25^(1/2)), the far field
+    alone (the growth stopped at 0.6 mm: 25 outer cells, 10 graded from the same first
+    cell and 15 uniform)."""
     cfg = f"configs/accurate/{scene}.yaml"
     variants = (("", ()), ("sc2", ("layers.stratum_corneum.cells=2",)),
                 ("pp0.7", ("mesh.patch_progression=0.7",)),
                 ("patch16", ("mesh.patch_cells=16",)),
                 ("growth1.15", ("mesh.outer_progression=1.15",)),
-                ("outer28", ("mesh.outer_cells=28", "mesh.outer_progression=1.118")))
+                ("outer28", ("mesh.outer_cells=28", "mesh.outer_progression=1.118")),
+                ("cap0.6", ("mesh.outer_cells=25", "mesh.outer_max_cell=0.6")))
     return tuple(Case("config", config=cfg, t_end=12.5, sets=s, tag=tag)
                  for tag, s in variants)
 
