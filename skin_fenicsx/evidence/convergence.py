@@ -226,18 +226,27 @@ def _stress_variants(scene: str) -> tuple:
     one group of its cells refined at a time: the stratum corneum (two cells through it),
     the patch edge (cells shrinking towards it at ratio 0.7), the patch (16 cells across
     it), the far field (outer cells growing at 1.15 instead of 1.25, coarser at the patch
-    edge), everything outside the patch (28 outer cells at 1.25^(1/2)), the far field
-    alone (the growth stopped at 0.6 mm: 25 outer cells, 10 graded from the same first
-    cell and 15 uniform)."""
-    cfg = f"configs/accurate/{scene}.yaml"
+    edge), and the finer far fields of :data:`FAR_FIELD`."""
     variants = (("", ()), ("sc2", ("layers.stratum_corneum.cells=2",)),
                 ("pp0.7", ("mesh.patch_progression=0.7",)),
                 ("patch16", ("mesh.patch_cells=16",)),
-                ("growth1.15", ("mesh.outer_progression=1.15",)),
-                ("outer28", ("mesh.outer_cells=28", "mesh.outer_progression=1.118")),
-                ("cap0.6", ("mesh.outer_cells=25", "mesh.outer_max_cell=0.6")))
-    return tuple(Case("config", config=cfg, t_end=12.5, sets=s, tag=tag)
-                 for tag, s in variants)
+                ("growth1.15", ("mesh.outer_progression=1.15",))) + FAR_FIELD
+    return tuple(Case("config", config=f"configs/accurate/{scene}.yaml", t_end=12.5, sets=s,
+                      tag=tag) for tag, s in variants)
+
+
+#: Finer far fields of the accurate full config: every outer cell (28 at 1.25^(1/2)),
+#: and the outer growth stopped at 0.6 mm (25 outer cells: 10 graded from the same first
+#: cell, 15 uniform); as stress cases and over the whole scene.
+FAR_FIELD = (("outer28", ("mesh.outer_cells=28", "mesh.outer_progression=1.118")),
+             ("cap0.6", ("mesh.outer_cells=25", "mesh.outer_max_cell=0.6")))
+
+
+def _far_field_cases(scene: str) -> tuple:
+    """The accurate config with the finer far fields of :data:`FAR_FIELD`, to t_end:
+    what the smaller punch-force error costs in time and does to the probes."""
+    return tuple(Case("config", config=f"configs/accurate/{scene}.yaml", sets=s, tag=tag)
+                 for tag, s in FAR_FIELD)
 
 
 #: the flat top layers, where the Gauss rule breaks the maximum principle (docs/stability.md)
@@ -278,7 +287,7 @@ STUDIES = {
                   _tols(0, (0.1, 0.01, 0.001)),
                   (Case("G1", 0, "bdf2", 0.5),) + _configs("full", search=False)
                   + _vertex_cases((0,), (0, 1)) + _top_vertex_cases(False)
-                  + _accurate_top_vertex("full"),
+                  + _accurate_top_vertex("full") + _far_field_cases("full"),
                   alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,)),
                   stress_cases=_stress_variants("full")),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
