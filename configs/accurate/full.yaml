@@ -15,7 +15,10 @@
 # 48,672 dofs, 392 s on `mpirun -n 2` (idle cores).  That is 7-60x closer than the
 # paper's setting (1.4 / 5.7 / 2.1 / 0.48 K, 11 %), but not within the 0.1 K and 2 %
 # targets, which no setting measured here reaches in the coupled scene (see
-# docs/accuracy.md).
+# docs/accuracy.md).  The force error is made by the large outer cells far from the
+# patch: `--set mesh.outer_cells=25 --set mesh.outer_max_cell=0.6` (growth stopped at
+# 0.6 mm) gives 3.7 % at 12.5 s and 2.1 % at 25 s with the same probe errors, at 83,232
+# dofs and about 1.7x the wall time.
 # mesh.degree: 2 was measured as an alternative (docs/performance.md, work precision): at
 # the same nodes it has about 0.6x the probe error of degree 1 for 1.3-2.7x the time, and
 # it cannot lump the capacity; the lumped degree-1 setting here reaches the same dermis
