@@ -226,11 +226,13 @@ def _stress_variants(scene: str) -> tuple:
     one group of its cells refined at a time: the stratum corneum (two cells through it),
     the patch edge (cells shrinking towards it at ratio 0.7), the patch (16 cells across
     it), the far field (outer cells growing at 1.15 instead of 1.25, coarser at the patch
-    edge), and the finer far fields of :data:`FAR_FIELD`."""
+    edge), the finer far fields of :data:`FAR_FIELD`, and the growth stopped at 0.4 mm
+    (33 outer cells: 8 graded from a first cell of 0.065 mm, 25 uniform)."""
     variants = (("", ()), ("sc2", ("layers.stratum_corneum.cells=2",)),
                 ("pp0.7", ("mesh.patch_progression=0.7",)),
                 ("patch16", ("mesh.patch_cells=16",)),
-                ("growth1.15", ("mesh.outer_progression=1.15",))) + FAR_FIELD
+                ("growth1.15", ("mesh.outer_progression=1.15",))) + FAR_FIELD + \
+        (("cap0.4", ("mesh.outer_cells=33", "mesh.outer_max_cell=0.4")),)
     return tuple(Case("config", config=f"configs/accurate/{scene}.yaml", t_end=12.5, sets=s,
                       tag=tag) for tag, s in variants)
 
