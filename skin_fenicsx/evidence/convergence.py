@@ -233,8 +233,7 @@ def _stress_variants(scene: str) -> tuple:
                 ("patch16", ("mesh.patch_cells=16",)),
                 ("growth1.15", ("mesh.outer_progression=1.15",))) + FAR_FIELD + \
         (("cap0.4", ("mesh.outer_cells=33", "mesh.outer_max_cell=0.4")),)
-    return tuple(Case("config", config=f"configs/accurate/{scene}.yaml", t_end=12.5, sets=s,
-                      tag=tag) for tag, s in variants)
+    return _accurate_variants(scene, variants, t_end=12.5)
 
 
 #: Finer far fields of the accurate full config: every outer cell (28 at 1.25^(1/2)),
@@ -244,11 +243,11 @@ FAR_FIELD = (("outer28", ("mesh.outer_cells=28", "mesh.outer_progression=1.118")
              ("cap0.6", ("mesh.outer_cells=25", "mesh.outer_max_cell=0.6")))
 
 
-def _far_field_cases(scene: str) -> tuple:
-    """The accurate config with the finer far fields of :data:`FAR_FIELD`, to t_end:
-    what the smaller punch-force error costs in time and does to the probes."""
-    return tuple(Case("config", config=f"configs/accurate/{scene}.yaml", sets=s, tag=tag)
-                 for tag, s in FAR_FIELD)
+def _accurate_variants(scene: str, variants, t_end: float = 50.0) -> tuple:
+    """The shipped accurate config with each (tag, ``--set`` overrides) of ``variants``,
+    run to ``t_end``."""
+    return tuple(Case("config", config=f"configs/accurate/{scene}.yaml", t_end=t_end, sets=s,
+                      tag=tag) for tag, s in variants)
 
 
 #: the flat top layers, where the Gauss rule breaks the maximum principle (docs/stability.md)
@@ -289,7 +288,9 @@ STUDIES = {
                   _tols(0, (0.1, 0.01, 0.001)),
                   (Case("G1", 0, "bdf2", 0.5),) + _configs("full", search=False)
                   + _vertex_cases((0,), (0, 1)) + _top_vertex_cases(False)
-                  + _accurate_top_vertex("full") + _far_field_cases("full"),
+                  # the finer far fields over the whole scene: what the smaller
+                  # punch-force error costs in time and does to the probes
+                  + _accurate_top_vertex("full") + _accurate_variants("full", FAR_FIELD),
                   alt_space=_tols(0, (0.01,)) + _tols(1, (0.01,)),
                   stress_cases=_stress_variants("full")),
     # heat conduction only: levels adaptive at 0.01 K, and at fixed Δt = 0.5 s
