@@ -472,6 +472,11 @@ class SolverSpec:
     mumps_blr: float = param(0.0, check=Check(lambda v: 0 <= v < 1, "must lie in [0, 1)"),
                              help="> 0: block low-rank MUMPS factors at this accuracy "
                                   "(with reuse)")
+    mumps_ooc: bool = param(False, help="MUMPS keeps its factors on disk (out of core) in "
+                                        "$MUMPS_OOC_TMPDIR, else the system's temporary "
+                                        "directory: about 40 % of the in-core memory, "
+                                        "each triangular solve reads the factors back "
+                                        "(docs/direct_cost.md)")
 
     def __post_init__(self):
         if self.linear == "auto":  # no scene to choose by: see the resolves text above
@@ -950,9 +955,9 @@ def _estimated_dofs(c: SimpleNamespace) -> int:
 
 
 def _solver_compatible(c: SimpleNamespace):
-    """`solver.mumps_blr` > 0 needs reuse; F-bar and mixed need the mumps stack;
-    `solver.lag_jacobian` needs mumps with reuse and neither ew nor mumps_blr; `solver.ew`
-    needs a Krylov stack."""
+    """`solver.mumps_blr` > 0 needs reuse; F-bar, mixed and `solver.mumps_ooc` need the
+    mumps stack; `solver.lag_jacobian` needs mumps with reuse and neither ew nor
+    mumps_blr; `solver.ew` needs a Krylov stack."""
     s = c.solver
     if s.mumps_blr > 0 and not s.reuse:
         _rule_fail(c, "solver.mumps_blr", s.mumps_blr, "approximate (BLR) factors need "
@@ -968,6 +973,9 @@ def _solver_compatible(c: SimpleNamespace):
     if s.blocks == "mg" and s.linear != "fieldsplit":
         _rule_fail(c, "solver.blocks", s.blocks, "multigrid is a block of the fieldsplit "
                    "stack: set solver.linear: fieldsplit")
+    if s.mumps_ooc and s.linear != "mumps":
+        _rule_fail(c, "solver.mumps_ooc", s.mumps_ooc, "out-of-core factors are those of "
+                   "the coupled MUMPS stack: set solver.linear: mumps")
     if s.lag_jacobian and not (s.reuse and s.linear == "mumps"):
         _rule_fail(c, "solver.lag_jacobian", s.lag_jacobian,
                    "modified Newton needs solver.linear: mumps with solver.reuse: true")

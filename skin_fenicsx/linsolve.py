@@ -15,6 +15,10 @@ Stacks (``solver.linear`` in a config):
   Jacobian is not even reassembled between refreshes (modified Newton): each iteration
   is one residual and one pair of triangular solves with the kept factors (``preonly``),
   refreshed when a field's residual falls by less than ``solver.lag_rate`` per iteration.
+  ``solver.mumps_ooc`` keeps the factors on disk (MUMPS out of core, ICNTL(22) = 1) in
+  ``$MUMPS_OOC_TMPDIR``, set to the system's temporary directory where it is not given:
+  the mixed formulation on the paper's mesh needs that to fit in 23 GB
+  (docs/direct_cost.md).
 * ``fieldsplit``: GMRES on a multiplicative (block Gauss-Seidel) fieldsplit of
   displacement and temperature.  ``solver.blocks: direct`` (the default, and what
   ``linear: auto`` picks for the coupled scenes) factorises each block by MUMPS: LDLᵀ of
@@ -39,6 +43,9 @@ stack converges to the same discrete solution.
 """
 
 from __future__ import annotations
+
+import os
+import tempfile
 
 import numpy as np
 from mpi4py import MPI
@@ -79,6 +86,9 @@ def _mumps(opts, p, spec, pc_prefix=""):
         opts[q + "mat_mumps_icntl_35"] = 1
         opts[q + "mat_mumps_cntl_7"] = spec.mumps_blr
     opts[q + "mat_mumps_icntl_14"] = 80  # workspace headroom: no failed re-allocations
+    if getattr(spec, "mumps_ooc", False):  # factors on disk, in MUMPS's own directory
+        opts[q + "mat_mumps_icntl_22"] = 1
+        os.environ.setdefault("MUMPS_OOC_TMPDIR", tempfile.gettempdir())
 
 
 def _krylov(opts, p, spec):
