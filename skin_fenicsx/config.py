@@ -474,7 +474,7 @@ class SolverSpec:
                                   "(with reuse)")
     mumps_ooc: bool = param(False, help="MUMPS keeps its factors on disk (out of core) in "
                                         "$MUMPS_OOC_TMPDIR, else the system's temporary "
-                                        "directory: about 40 % of the in-core memory, "
+                                        "directory: less memory than in core, and "
                                         "each triangular solve reads the factors back "
                                         "(docs/direct_cost.md)")
 

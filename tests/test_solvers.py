@@ -31,6 +31,7 @@ STACKS = {
     "mumps-reuse-loose": dict(reuse=True, ksp_rtol=1e-6),
     "mumps-reuse-ew": dict(reuse=True, ew=True),
     "mumps-reuse-blr": dict(reuse=True, mumps_blr=1e-6),
+    "mumps-reuse-ooc": dict(reuse=True, mumps_ooc=True),
     "mumps-modified-newton": dict(reuse=True, lag_jacobian=True),
     "mumps-reuse-its-rule": dict(reuse=True, refresh="its", refresh_its=10),
     "fieldsplit-direct": dict(linear="fieldsplit", blocks="direct", reuse=False),
@@ -267,6 +268,7 @@ def test_heat_only_krylov_scenes_take_one_newton_step_per_solve():
 @pytest.mark.parametrize("solver, key", [
     (dict(linear="gamg"), "solver.linear"),
     (dict(reuse=False, mumps_blr=1e-6), "solver.mumps_blr"),
+    (dict(linear="fieldsplit", mumps_ooc=True), "solver.mumps_ooc"),
     (dict(linear="mumps", reuse=False, ew=True), "solver.ew"),
     (dict(mumps_ordering="nested"), "solver.mumps_ordering"),
     (dict(refresh_its=0), "solver.refresh_its"),
