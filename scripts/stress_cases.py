@@ -8,6 +8,7 @@ from the JSON file next to the report, which is re-rendered from that file each 
     .venv/bin/python scripts/stress_cases.py                   # all sections (about an hour)
     .venv/bin/python scripts/stress_cases.py --sections shock  # one section, others kept
     .venv/bin/python scripts/stress_cases.py --quick           # tiny plan, /tmp by default
+    .venv/bin/python scripts/stress_cases.py --report-only     # redraw from the .json
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ def main(argv=None) -> int:
     p.add_argument("--output", type=Path, default=None,
                    help="markdown report (its .json beside it); default docs/stability.md")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--report-only", action="store_true",
+                   help="redraw the report from its .json (runs nothing)")
     args = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     configure(quiet=args.quiet, comm=comm)
@@ -47,6 +50,10 @@ def main(argv=None) -> int:
     sections = [s for s in args.sections.split(",") if s]
     keys = [k for k in args.cases.split(",") if k]
     results = json.loads(data.read_text()) if data.is_file() else {}
+    if args.report_only:
+        if comm.rank == 0:
+            write_report(results, doc, data)
+        return 0
     command = S.command_line(sections, keys, args.quick, args.output, not args.no_reference)
     plan = S.QUICK if args.quick else S.FULL
     if args.no_reference:

@@ -1,6 +1,5 @@
 """The direct-solver cost study: MUMPS's estimates, out-of-core factors, the report."""
 
-import numpy as np
 import pytest
 from mpi4py import MPI
 

@@ -787,3 +787,23 @@ def test_quick_cli_writes_the_report(tmp_path):
 def test_new_physics_keys_are_validated(physics, solver, key):
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         config_from_dict(small_scene(physics=physics, solver=solver))
+
+
+def test_the_locking_findings_tell_the_mesh_error_from_locking():
+    """The findings give each formulation's change of error from ν = 0.3 to 0.4999, and
+    say when the mixed form misses the criterion where nothing locks (ν = 0.3)."""
+    from skin_fenicsx.evidence.stability_report import _locking_findings
+
+    def rows(cell, mixed_03):
+        errs = {("standard", 0.3): 0.12, ("standard", 0.4999): 9.7,
+                ("mixed", 0.3): mixed_03, ("mixed", 0.4999): mixed_03 + 0.012}
+        return [dict(cell=cell, nu=nu, volumetric=v, k=4, rel_error=e, force=1.0)
+                for (v, nu), e in errs.items()]
+
+    lock = dict(reference=dict(cell="hexahedron", volumetric="mixed", k=6, checks=[],
+                               force={"0.3": 1.0, "0.4999": 1.0}),
+                rows=rows("hexahedron", 0.014) + rows("tetrahedron", 0.033))
+    hexa, tets = _locking_findings(lock)
+    assert "+958.0 points standard, +1.2 points mixed" in hexa
+    assert "misses" not in hexa
+    assert "misses 3 % on tetrahedron already at ν = 0.3 (3.3 %)" in tets

@@ -262,6 +262,9 @@ def reference_scene(data: dict, factor: int = 4) -> dict:
 
 
 LOCK_NU = (0.3, 0.49, 0.4999)
+#: The locking study's criterion (issue 14): the punch force within 3 % of the reference
+#: at level k = 4
+LOCK_TARGET = 0.03
 SHOCK_DT = (0.05, 0.5, 2.5)
 #: A mesh of its own config instead of the demo block's (its mesh section, changed by
 #: the given keys, and the cells of its layers; heat only, on GMRES/AMG):

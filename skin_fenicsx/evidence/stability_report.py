@@ -13,7 +13,8 @@ from pathlib import Path
 from ..config import KELVIN, PAPER_LAYERS
 from ..output import atomic_write_text
 from .report import table
-from .stability import CASES, LOCK_NU, check_runs, coupling_number, reference_spread
+from .stability import (CASES, LOCK_NU, LOCK_TARGET, check_runs, coupling_number,
+                        reference_spread)
 
 __all__ = ["render", "findings", "write_report"]
 
@@ -157,10 +158,22 @@ def _locking_findings(lock: dict) -> list[str]:
     def errors(cell, nu, k):
         return ", ".join(f"{err(cell, nu, v, k):+.1f} % {_NAMES[v]}" for v in vols)
 
+    def growth(cell, k):  # a formulation that does not lock keeps its error as ν → 1/2
+        return ", ".join(f"{err(cell, 0.4999, v, k) - err(cell, 0.3, v, k):+.1f} points "
+                         f"{_NAMES[v]}" for v in vols)
+
     ref = lock["reference"]
-    out = [f"- Locking ({cell}, level k = {k}): punch-force error at ν = 0.4999 "
-           f"{errors(cell, 0.4999, k)} (at ν = 0.3: {errors(cell, 0.3, k)})."
-           for cell, k in ((c, _finding_level(lock, c)) for c in ("hexahedron", "tetrahedron"))]
+    out = []
+    for cell, k in ((c, _finding_level(lock, c)) for c in ("hexahedron", "tetrahedron")):
+        out.append(f"- Locking ({cell}, level k = {k}): punch-force error at ν = 0.4999 "
+                   f"{errors(cell, 0.4999, k)} (at ν = 0.3: {errors(cell, 0.3, k)}); from "
+                   f"ν = 0.3 to 0.4999 the error changes by {growth(cell, k)}.")
+        mixed = abs(err(cell, 0.3, "mixed", k))
+        if "mixed" in vols and mixed > 100 * LOCK_TARGET:
+            out[-1] += (f" The mixed form misses {100 * LOCK_TARGET:g} % on {cell} already at "
+                        f"ν = 0.3 ({mixed:.1f} %), where no formulation locks: that share of "
+                        "its error is the mesh's resolution of the punch edge, not the "
+                        "volumetric constraint.")
     out[-1] += (f" Reference: {_NAMES.get(ref['volumetric'], ref['volumetric'])} on "
                 f"{ref['cell']} level k = {ref['k']}.{_spread_text(lock)}")
     return out
