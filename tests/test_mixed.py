@@ -126,7 +126,13 @@ def test_volume_spread_sees_J_itself_in_the_standard_formulation():
                 assert row["seen_min"] == pytest.approx(row["min_J"], rel=1e-12)
             else:
                 assert abs(row["seen_mean"] - row["min_J"]) < 0.05
-        assert "## Findings" in V.render({"x": dict(r, title=vol)})
+            # the column under the punch centre: fixed bottom, top at the punch's depth
+            depth = row["t"] / 25.0 * 3.0
+            assert sum(row["thickness"]) == pytest.approx(6.0 - depth, abs=1e-9)
+            assert all(0 < h for h in row["thickness"])
+        page = V.render({"x": dict(r, title=vol)})
+        assert "## Findings" in page
+        assert f"the column is {6.0 - r['rows'][-1]['t'] * 0.12:.3g} mm high, of 6 mm" in page
 
 
 def test_volume_findings_tell_a_hidden_mode_from_a_compressed_cell():

@@ -23,6 +23,7 @@ from mpi4py import MPI
 from .. import compat
 from ..constitutive import thermal_volume_change
 from ..observers import Observer
+from ..points import PointEvaluator
 
 __all__ = ["VolumeSpread", "run_anatomy", "CASES"]
 
@@ -36,7 +37,8 @@ CASES = ("nu0.4999-fbar-unguarded", "nu0.4999", "nu0.4999-mixed")
 
 
 class VolumeSpread(Observer):
-    """Per Newton solve: min J over the quadrature points, and J's spread in its cell.
+    """Per Newton solve: min J over the quadrature points, and J's spread in its cell;
+    the current thickness of each layer on the line A-B under the indenter centre.
 
     Parameters
     ----------
@@ -74,6 +76,11 @@ class VolumeSpread(Observer):
         for i in range(1, len(problem.geometry.layer_names) + 1):
             cells = problem.geometry.cell_tags.find(i)
             self.layer[cells[cells < self.n]] = i
+        # the line A-B under the indenter centre: the top and the interfaces of the layers
+        top = problem.cfg.thickness
+        depths = np.concatenate([[0.0], np.cumsum([la.thickness for la in problem.cfg.layers])])
+        self.column = PointEvaluator(mesh, np.column_stack(
+            [np.zeros_like(depths), np.zeros_like(depths), top - depths]), "line A-B")
         self.rows: list[dict] = []
 
     def after_solve(self, result):
@@ -89,7 +96,10 @@ class VolumeSpread(Observer):
         best = self.comm.allreduce((mine, self.comm.rank), op=MPI.MINLOC)
         info = self.comm.bcast(info, root=best[1])
         top = self.problem.cfg.thickness
-        self.rows.append(dict(t=float(self.problem.t), dt=float(self.problem.dt.value),
+        u_z = self.column(self.problem.displacement())[:, 2]
+        z = self.column.points[:, 2] + u_z  # current heights of the top and the interfaces
+        self.rows.append(dict(thickness=[float(a - b) for a, b in zip(z[:-1], z[1:])],
+                              t=float(self.problem.t), dt=float(self.problem.dt.value),
                               converged=bool(result.converged),
                               newton=int(result.iterations), min_J=best[0],
                               max_J_cell=info[0], seen_mean=info[1], seen_min=info[2],
@@ -117,7 +127,8 @@ def run_anatomy(data: dict, comm=MPI.COMM_WORLD) -> dict:
     problem, (spread,) = run["problem"], run["observers"]
     return dict(status=run["status"], message=run["message"], t_final=float(problem.t),
                 wall=run["wall"], dofs=problem.num_dofs(),
-                layers=list(problem.geometry.layer_names), rows=spread.rows)
+                layers=list(problem.geometry.layer_names), rows=spread.rows,
+                reference_thickness=[la.thickness for la in cfg.layers])
 
 
 def _accepted(rows: list[dict]) -> list[dict]:
@@ -211,4 +222,21 @@ def _findings(cases: dict) -> list[str]:
                          f"{w['max_J_cell']:.3g}: the displacement distorts the cell far "
                          "beyond its mean compression, which the energy does see")
         out.append(line + ".")
+        column = _column_finding(r, acc[-1])
+        if column:
+            out.append(column)
     return ["## Findings", ""] + out + [""] if out else []
+
+
+def _column_finding(r: dict, last: dict) -> str:
+    """The layers' current thicknesses on the line A-B at the last accepted solve."""
+    if "thickness" not in last or "reference_thickness" not in r:
+        return ""
+    now, ref = last["thickness"], r["reference_thickness"]
+    names = r["layers"]
+    skin = sum(now[:-1])
+    return (f"- {r['title']}, under the indenter centre at t = {last['t']:.4g} s (the last "
+            f"accepted solve): the column is {sum(now):.3g} mm high, of {sum(ref):.3g} mm. "
+            + ", ".join(f"{n} {a:.3g} mm ({a / b:.2f} of {b:g})"
+                        for n, a, b in zip(names, now, ref))
+            + f". The layers above the fat hold {skin:.3g} mm of their {sum(ref[:-1]):.3g} mm.")
