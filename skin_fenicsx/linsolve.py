@@ -53,7 +53,7 @@ from petsc4py import PETSc
 
 from . import compat
 
-__all__ = ["STACKS", "MUMPS_ORDERINGS", "configure", "field_index_sets",
+__all__ = ["STACKS", "MUMPS_ORDERINGS", "configure", "field_index_sets", "mumps_headroom",
            "rigid_body_modes", "uses_krylov"]
 
 STACKS = ("mumps", "fieldsplit")
@@ -85,10 +85,18 @@ def _mumps(opts, p, spec, pc_prefix=""):
     if spec.mumps_blr > 0:  # block low-rank factors, dropping at this relative accuracy
         opts[q + "mat_mumps_icntl_35"] = 1
         opts[q + "mat_mumps_cntl_7"] = spec.mumps_blr
-    opts[q + "mat_mumps_icntl_14"] = 80  # workspace headroom: no failed re-allocations
+    opts[q + "mat_mumps_icntl_14"] = mumps_headroom(spec)
     if getattr(spec, "mumps_ooc", False):  # factors on disk, in MUMPS's own directory
         opts[q + "mat_mumps_icntl_22"] = 1
         os.environ.setdefault("MUMPS_OOC_TMPDIR", tempfile.gettempdir())
+
+
+def mumps_headroom(spec) -> int:
+    """ICNTL(14), MUMPS's workspace headroom in per cent of its estimate: 80 in core (no
+    failed re-allocations), 30 out of core, where memory is what the option is for (with
+    80 the mixed paper-mesh factorisation ran out of this machine's 23 GB; with 30 it
+    used 8 GB per process: docs/direct_cost.md)."""
+    return 30 if getattr(spec, "mumps_ooc", False) else 80
 
 
 def _krylov(opts, p, spec):

@@ -16,8 +16,9 @@ and then:
   the memory is what MUMPS says it used (INFOG(18), largest over the processes), which
   does not depend on what else the process holds.
 
-Both use the solver's own MUMPS settings (``solver.mumps_ordering: auto``, ICNTL(14) = 80
-headroom).  ``scripts/direct_cost.py`` is the command line; it writes docs/direct_cost.md.
+Both use the solver's own MUMPS settings (``solver.mumps_ordering: auto``, the workspace
+headroom of :func:`skin_fenicsx.linsolve.mumps_headroom`; the analysis at the in-core
+one).  ``scripts/direct_cost.py`` is the command line; it writes docs/direct_cost.md.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from __future__ import annotations
 import os
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -35,8 +36,6 @@ __all__ = ["DirectCase", "CASES", "assemble_jacobian", "analyse", "factorise",
 
 #: MUMPS reports integers above 2³¹ as minus the value in millions (INFOG(3) and others)
 _MILLION = 1e6
-#: ICNTL(14): the solver's workspace headroom (linsolve._mumps)
-HEADROOM = 80
 #: ordering names of INFOG(7)
 ORDERINGS = {0: "AMD", 2: "AMF", 3: "SCOTCH", 4: "PORD", 5: "METIS", 6: "QAMD"}
 
@@ -91,7 +90,7 @@ def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
 
 def _factor_ksp(A, spec, ooc: bool, cap_mb: int = 0):
     """A preonly-LU KSP on ``A`` with the solver's MUMPS options; (ksp, factor matrix)."""
-    from ..linsolve import MUMPS_ORDERINGS
+    from ..linsolve import MUMPS_ORDERINGS, mumps_headroom
 
     ksp = PETSc.KSP().create(A.getComm())
     ksp.setOperators(A)
@@ -103,7 +102,7 @@ def _factor_ksp(A, spec, ooc: bool, cap_mb: int = 0):
     F = pc.getFactorMatrix()
     for key, value in MUMPS_ORDERINGS[spec.mumps_ordering].items():
         F.setMumpsIcntl(int(key.rsplit("_", 1)[1]), value)
-    F.setMumpsIcntl(14, HEADROOM)
+    F.setMumpsIcntl(14, mumps_headroom(replace(spec, mumps_ooc=ooc)))
     if ooc:
         os.environ.setdefault("MUMPS_OOC_TMPDIR", tempfile.gettempdir())
         F.setMumpsIcntl(22, 1)
@@ -238,7 +237,8 @@ def render(results: dict) -> str:
         "F-bar and the mixed formulation (`physics.volumetric: fbar | mixed`) are solved by "
         "MUMPS on the whole coupled system. Each case below assembles the Newton matrix of a "
         "shipped config at its initial state and gives it to MUMPS with the solver's own "
-        "settings (`solver.mumps_ordering: auto`, 80 % workspace headroom). "
+        "settings (`solver.mumps_ordering: auto`; workspace headroom 80 % of MUMPS's "
+        "estimate in core, 30 % out of core). "
         "`skin_fenicsx/evidence/direct_cost.py`; "
         f"`{meta.get('command', 'scripts/direct_cost.py')}`, {ranks} processes, "
         f"revision {meta.get('revision', '?')}, {meta.get('stack', '')}. "
@@ -246,7 +246,8 @@ def render(results: dict) -> str:
         "",
         "## MUMPS's estimates (analysis only)",
         "",
-        "Memory: largest per process / sum over the processes. A working-memory cap "
+        "Memory: largest per process / sum over the processes, both with the in-core "
+        "headroom of 80 %. A working-memory cap "
         "(ICNTL(23) = 1 MB) makes MUMPS stop after the analysis, so these cost no "
         "factorisation.",
         "",
