@@ -23,6 +23,7 @@ one).  ``scripts/direct_cost.py`` is the command line; it writes docs/direct_cos
 
 from __future__ import annotations
 
+import gc
 import os
 import tempfile
 import time
@@ -181,6 +182,7 @@ def measure(case: DirectCase, comm=MPI.COMM_WORLD, log=print) -> dict:
         row["factor"] = got
         log(f"[direct_cost] {case.key}: {got}")
     A.destroy()
+    gc.collect()  # the problem's forms and spaces, before the next case builds its own
     return row
 
 
