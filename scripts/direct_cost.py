@@ -53,6 +53,7 @@ def main(argv=None) -> int:
             if key not in known:
                 p.error(f"--cases: unknown case {key!r}; known: {', '.join(known)}")
             results[key] = D.measure(known[key], comm, log=log)
+            results[key]["command"] = command
             if comm.rank == 0:  # each case kept as soon as it is measured
                 data.write_text(json.dumps(results, indent=1) + "\n")
         if args.steps > 0:

@@ -233,6 +233,8 @@ def render(results: dict) -> str:
             f"{r['estimate']['flops'] / r['factor']['factor_s'] / 1e9:.0f}"]
            for r in rows if "factor" in r]
     ranks = meta.get("ranks", "?")
+    commands = list(dict.fromkeys([r["command"] for r in rows if "command" in r]
+                                  + [meta.get("command", "scripts/direct_cost.py")]))
     lines = [
         "# What the coupled direct solver costs",
         "",
@@ -241,9 +243,9 @@ def render(results: dict) -> str:
         "shipped config at its initial state and gives it to MUMPS with the solver's own "
         "settings (`solver.mumps_ordering: auto`; workspace headroom 80 % of MUMPS's "
         "estimate in core, 30 % out of core). "
-        "`skin_fenicsx/evidence/direct_cost.py`; "
-        f"`{meta.get('command', 'scripts/direct_cost.py')}`, {ranks} processes, "
-        f"revision {meta.get('revision', '?')}, {meta.get('stack', '')}. "
+        "`skin_fenicsx/evidence/direct_cost.py`, run by "
+        + ", ".join(f"`mpirun -n {ranks} .venv/bin/python {c}`" for c in commands)
+        + f"; revision {meta.get('revision', '?')}, {meta.get('stack', '')}. "
         f"This machine has {_gb(memory)} GB.",
         "",
         "## MUMPS's estimates (analysis only)",
