@@ -62,7 +62,7 @@ def test_the_report_says_what_does_not_fit_and_what_a_scene_costs():
                "paper-mixed": _row("paper-mixed", 595194, 56000, 19000, factor=True),
                "scene": dict(command="skin-fenicsx run configs/full.yaml", dofs=595194,
                              status="completed", t_final=1.0, wall_s=1800.0, ranks=2,
-                             peak_rss_mb=[9000, 8000],
+                             peak_rss_mb=9000.0,
                              stats=dict(steps=2, newton=6, linear=30, cutbacks=0,
                                         min_J=0.98, assemble=60, setup=1000, solve=700)),
                "_meta": dict(memory_mb=24000, ranks=2)}
@@ -73,5 +73,6 @@ def test_the_report_says_what_does_not_fit_and_what_a_scene_costs():
     assert "18.6 GB, which fits" in found[0]
     assert "900 s per step" in found[1] and "at least 25 hours" in found[1]
     assert "demo mesh, standard" in text and "needs" not in text.split("## Findings")[0]
+    assert "peak memory 8.8 GB in the larger process" in text
     assert "| paper's mesh, mixed | out of core | 500.0 | 12.00 | 7.8 GB / 13.7 GB | 20 |" \
         in text

@@ -283,7 +283,7 @@ def render(results: dict) -> str:
             f"{st['min_J']:.3g}; {scene['wall_s']:.0f} s wall time ({per_step:.0f} s per step: "
             f"assembly {st['assemble']:.0f} s, factorisations {st['setup']:.0f} s, solves "
             f"{st['solve']:.0f} s in all), peak memory "
-            f"{' / '.join(_mem(m) for m in scene['peak_rss_mb'])} per process.",
+            f"{_mem(scene['peak_rss_mb'])} in the larger process.",
             "",
         ]
     lines += ["## Findings", "", *findings(results, memory), ""]
