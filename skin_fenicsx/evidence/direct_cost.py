@@ -281,8 +281,8 @@ def render(results: dict) -> str:
             f"t = {scene['t_final']:g} s after {st['steps']} steps, {st['newton']} Newton and "
             f"{st['linear']} GMRES iterations, {st['cutbacks']} cutbacks, min J "
             f"{st['min_J']:.3g}; {scene['wall_s']:.0f} s wall time ({per_step:.0f} s per step: "
-            f"assembly {st['assemble']:.0f} s, factorisations {st['setup']:.0f} s, solves "
-            f"{st['solve']:.0f} s in all), peak memory "
+            f"assembly {st['assemble']:.0f} s and linear solves {st['solve']:.0f} s in all, "
+            f"of which factorisations {st['setup']:.0f} s), peak memory "
             f"{_mem(scene['peak_rss_mb'])} in the larger process.",
             "",
         ]
