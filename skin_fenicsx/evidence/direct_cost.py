@@ -270,24 +270,29 @@ def render(results: dict) -> str:
                "Gflop/s"], got),
         "",
     ]
-    scene = results.get("scene")
-    if scene:
-        st = scene["stats"]
-        per_step = scene["wall_s"] / max(st["steps"], 1)
-        lines += [
-            "## The scene, out of core",
-            "",
-            f"`{scene['command']}`: {scene['dofs']:,} dofs, {scene['status']} at "
-            f"t = {scene['t_final']:g} s after {st['steps']} steps, {st['newton']} Newton and "
-            f"{st['linear']} GMRES iterations, {st['cutbacks']} cutbacks, min J "
-            f"{st['min_J']:.3g}; {scene['wall_s']:.0f} s wall time ({per_step:.0f} s per step: "
-            f"assembly {st['assemble']:.0f} s and linear solves {st['solve']:.0f} s in all, "
-            f"of which factorisations {st['setup']:.0f} s), peak memory "
-            f"{_mem(scene['peak_rss_mb'])} in the larger process.",
-            "",
-        ]
+    lines += _scene_section(results.get("scene"))
     lines += ["## Findings", "", *findings(results, memory), ""]
     return "\n".join(lines)
+
+
+def _scene_section(scene: dict | None) -> list[str]:
+    """The first steps of the mixed paper-mesh scene out of core (none if not run)."""
+    if not scene:
+        return []
+    st = scene["stats"]
+    per_step = scene["wall_s"] / max(st["steps"], 1)
+    return [
+        "## The scene, out of core",
+        "",
+        f"`{scene['command']}`: {scene['dofs']:,} dofs, {scene['status']} at "
+        f"t = {scene['t_final']:g} s after {st['steps']} steps, {st['newton']} Newton and "
+        f"{st['linear']} GMRES iterations, {st['cutbacks']} cutbacks, min J "
+        f"{st['min_J']:.3g}; {scene['wall_s']:.0f} s wall time ({per_step:.0f} s per step: "
+        f"assembly {st['assemble']:.0f} s and linear solves {st['solve']:.0f} s in all, "
+        f"of which factorisations {st['setup']:.0f} s), peak memory "
+        f"{_mem(scene['peak_rss_mb'])} in the larger process.",
+        "",
+    ]
 
 
 #: The paper's scene takes at least this many steps (50 s at dt_max 0.5 s)
