@@ -284,7 +284,8 @@ def _scene_section(scene: dict | None) -> list[str]:
     return [
         "## The scene, out of core",
         "",
-        f"`{scene['command']}`: {scene['dofs']:,} dofs, {scene['status']} at "
+        f"`mpirun -n {scene.get('ranks', '?')} .venv/bin/{scene['command']}` (quiet, from "
+        f"`scripts/direct_cost.py`): {scene['dofs']:,} dofs, {scene['status']} at "
         f"t = {scene['t_final']:g} s after {st['steps']} steps, {st['newton']} Newton and "
         f"{st['linear']} GMRES iterations, {st['cutbacks']} cutbacks, min J "
         f"{st['min_J']:.3g}; {scene['wall_s']:.0f} s wall time ({per_step:.0f} s per step: "
