@@ -182,3 +182,23 @@ def test_mixed_mms_rates(cell):
             for k in ("u_L2", "u_H1", "T_L2", "T_H1")}
     assert rate["u_L2"] > 2.6 and rate["u_H1"] > 1.9, rate
     assert rate["T_L2"] > 1.9 and rate["T_H1"] > 0.9, rate
+
+
+def test_volume_findings_say_when_a_layer_under_the_punch_is_crushed():
+    """The column finding gives the first accepted solve at which a layer on the line
+    A-B fell below 1 % of its thickness, and nothing when none did."""
+    from skin_fenicsx.evidence import volume_anatomy as V
+
+    def row(t, fat):
+        return dict(t=t, dt=0.5, converged=True, newton=3, min_J=0.5, max_J_cell=1.0,
+                    seen_mean=0.6, seen_min=0.5, depth=2.0, layer=2, edge=-0.5,
+                    thickness=[1.5, fat])
+
+    r = dict(title="squeeze", layers=["dermis", "fat"], reference_thickness=[1.5, 4.5],
+             status="failed", message="m", t_final=3.0, wall=1.0,
+             rows=[row(1.0, 2.0), row(2.0, 0.04), row(3.0, -0.01)])
+    page = V.render({"s": r})
+    assert "The fat there fell below 1 % of its thickness at t = 2 s (0.04 mm)" in page
+    assert "the column then 1.54 mm high" in page
+    r["rows"] = r["rows"][:1]
+    assert "fell below" not in V.render({"s": r})

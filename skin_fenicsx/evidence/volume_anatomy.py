@@ -224,8 +224,28 @@ def _findings(cases: dict) -> list[str]:
         out.append(line + ".")
         column = _column_finding(r, acc[-1])
         if column:
-            out.append(column)
+            out.append(column + _crushed(r, acc))
     return ["## Findings", ""] + out + [""] if out else []
+
+
+#: A layer on the line A-B counts as crushed below this share of its thickness
+CRUSHED = 0.01
+
+
+def _crushed(r: dict, accepted: list[dict]) -> str:
+    """When a layer on the line A-B first fell below :data:`CRUSHED` of its thickness,
+    in words ('' if none did)."""
+    ref = r["reference_thickness"]
+    for row in accepted:
+        low = [i for i, (a, b) in enumerate(zip(row["thickness"], ref)) if a < CRUSHED * b]
+        if low:
+            i = low[0]
+            return (f" The {r['layers'][i]} there fell below {100 * CRUSHED:g} % of its "
+                    f"thickness at t = {row['t']:.4g} s ({row['thickness'][i]:.3g} mm), "
+                    f"the column then {sum(row['thickness']):.3g} mm high: the layers above "
+                    "it lie on the fixed base, and a deeper indentation can only thin them "
+                    "or invert the cells between.")
+    return ""
 
 
 def _column_finding(r: dict, last: dict) -> str:
