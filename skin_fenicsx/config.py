@@ -1183,12 +1183,16 @@ def known_risks(cfg: Config) -> list[str]:
     if pressed and p.volumetric == "fbar" and cfg.indenter.depth >= 5.0:
         out.append(f"physics.volumetric = fbar with indenter.depth = {cfg.indenter.depth:g} "
                    "mm: the 5 mm indentation stopped at t = 21.2 s in docs/stability.md")
-    if pressed and p.volumetric == "mixed" and cfg.indenter.depth >= 5.0:
+    bottom = cfg.layers[-1]
+    if pressed and p.volumetric == "mixed" and cfg.indenter.depth >= bottom.thickness \
+            and cfg.boundary.bottom == "fixed":
         out.append(f"physics.volumetric = mixed with indenter.depth = {cfg.indenter.depth:g} "
-                   "mm: the 5 mm indentation stopped at t = 23.9 s (min J 0.009) in "
-                   "docs/stability.md, with a fat cell under the patch compressed to a third "
-                   "of its volume (docs/volume_anatomy.md); the standard formulation runs "
-                   "it, but locks")
+                   f"mm, as deep as the bottom layer ({bottom.name}, {bottom.thickness:g} mm) "
+                   "is thick: under the indenter it is crushed onto the fixed base. In the "
+                   "5 mm scene the fat under the indenter centre falls below 1 % of its "
+                   "thickness at t = 23.4-23.5 s (4.7 mm) with 6 and with 12 fat cells, and "
+                   "the run stops there (docs/volume_anatomy.md); the standard formulation "
+                   "runs on, but locks")
     if pressed and p.volumetric == "standard" and nu_max >= 0.49:
         out.append(f"ν up to {nu_max:g} with physics.volumetric = standard: P1/Q1 lock "
                    "(punch force +96 % on hexahedra at ν = 0.49, level k = 2, "

@@ -179,7 +179,8 @@ def test_cli_validate_accepts_a_good_config(tmp_path):
     ({"nu": 0.499}, "lock"),
     ({}, None),
     ({"physics": {"volumetric": "mixed"}, "nu": 0.4999}, None),
-    ({"physics": {"volumetric": "mixed"}, "indenter": {"depth": 5.0}}, "23.9 s"),
+    ({"physics": {"volumetric": "mixed"}, "indenter": {"depth": 5.0}}, "crushed onto"),
+    ({"physics": {"volumetric": "mixed"}, "indenter": {"depth": 4.5}}, "(subcutaneous_fat, 4.4"),
     ({"physics": {"volumetric": "mixed"}, "indenter": {"depth": 4.0}}, None),
     ({"physics": {"volumetric": "fbar", "mechanics": True}, "indenter": {"depth": 0.0},
       "nu": 0.4999}, None),  # nothing pressed: no load reversal
