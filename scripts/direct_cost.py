@@ -37,7 +37,7 @@ def main(argv=None) -> int:
                    help="run the mixed paper-mesh scene out of core to this time, s "
                         "(0: not at all)")
     p.add_argument("--out", type=Path, default=ROOT / "direct_cost_out",
-                   help="run directory of the scene")
+                   help="run directory of the scene (replaced by each run)")
     p.add_argument("--output", type=Path, default=ROOT / "docs" / "direct_cost.md")
     p.add_argument("--report-only", action="store_true", help="redraw from the .json")
     args = p.parse_args(argv)

@@ -28,6 +28,7 @@ import os
 import tempfile
 import time
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 from mpi4py import MPI
 from petsc4py import PETSc
@@ -82,7 +83,10 @@ def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
     from ..overrides import load_config_with
     from ..scene import build_problem
 
-    cfg = load_config_with(config, sets)
+    from .report import ROOT
+
+    path = Path(config)
+    cfg = load_config_with(path if path.is_absolute() else ROOT / path, sets)
     problem = build_problem(cfg, comm)
     A = fem_petsc.assemble_matrix(fem.form(problem.jacobian), bcs=problem.bcs)
     A.assemble()
@@ -192,10 +196,12 @@ def first_steps(case: DirectCase, t_end: float, out, comm=MPI.COMM_WORLD) -> dic
     from ..overrides import load_config_with
     from ..scene import run_scene
 
+    from .report import ROOT
+
     sets = (*case.sets, "solver.mumps_ooc=true", f"time.t_end={t_end:g}",
             f"output.fields_at=[{t_end:g}]")
-    summary = run_scene(load_config_with(case.config, sets), out, overwrite=True, comm=comm,
-                        quiet=True)
+    summary = run_scene(load_config_with(ROOT / case.config, sets), out, overwrite=True,
+                        comm=comm, quiet=True)
     return dict(key=case.key, sets=list(sets), status=summary["status"],
                 t_final=summary["t_final"], wall_s=summary["wall_time_s"],
                 stats=summary["steps"], peak_rss_mb=summary["peak_rss_mb_per_rank"],
