@@ -54,7 +54,7 @@ from petsc4py import PETSc
 from . import compat
 
 __all__ = ["STACKS", "MUMPS_ORDERINGS", "configure", "field_index_sets", "mumps_headroom",
-           "rigid_body_modes", "uses_krylov"]
+           "mumps_options", "rigid_body_modes", "uses_krylov"]
 
 STACKS = ("mumps", "fieldsplit")
 
@@ -76,7 +76,8 @@ def uses_krylov(spec) -> bool:
     return spec.linear != "mumps" or (bool(spec.reuse) and not spec.lag_jacobian)
 
 
-def _mumps(opts, p, spec, pc_prefix=""):
+def mumps_options(opts, p, spec, pc_prefix=""):
+    """The coupled stack's LU by MUMPS, as options under the prefix ``p + pc_prefix``."""
     q = p + pc_prefix
     opts[q + "pc_type"] = "lu"
     opts[q + "pc_factor_mat_solver_type"] = "mumps"
@@ -126,7 +127,7 @@ def configure(snes: PETSc.SNES, spec, prefix: str, space=None, blocks=None,
             _krylov(opts, p, spec)
         else:
             opts[p + "ksp_type"] = "preonly"
-        _mumps(opts, p, spec)
+        mumps_options(opts, p, spec)
     elif spec.linear == "fieldsplit":
         if space is None or blocks is None:
             raise ValueError("the fieldsplit stack needs the function space and field blocks")

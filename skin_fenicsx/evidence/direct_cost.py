@@ -24,8 +24,8 @@ one).  ``scripts/direct_cost.py`` is the command line; it writes docs/direct_cos
 from __future__ import annotations
 
 import gc
+import itertools
 import os
-import tempfile
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -38,6 +38,7 @@ __all__ = ["DirectCase", "CASES", "assemble_jacobian", "analyse", "factorise",
 
 #: MUMPS reports integers above 2³¹ as minus the value in millions (INFOG(3) and others)
 _MILLION = 1e6
+_counter = itertools.count()
 #: ordering names of INFOG(7)
 ORDERINGS = {0: "AMD", 2: "AMF", 3: "SCOTCH", 4: "PORD", 5: "METIS", 6: "QAMD"}
 
@@ -94,26 +95,35 @@ def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
 
 
 def _factor_ksp(A, spec, ooc: bool, cap_mb: int = 0):
-    """A preonly-LU KSP on ``A`` with the solver's MUMPS options; (ksp, factor matrix)."""
-    from ..linsolve import MUMPS_ORDERINGS, mumps_headroom
+    """A preonly-LU KSP on ``A`` with the coupled stack's own MUMPS options
+    (:func:`skin_fenicsx.linsolve.mumps_options`), in core or out of core, and MUMPS's
+    working memory capped at ``cap_mb`` MB per process if given; (ksp, factor matrix)."""
+    from ..linsolve import mumps_options
 
+    opts = PETSc.Options()
+    prefix = f"direct_cost{next(_counter)}_"
+    mine = {}
+    mumps_options(mine, prefix, replace(spec, mumps_ooc=ooc))
+    for key, value in mine.items():  # read by MUMPS at the factorisation (PCSetUp)
+        opts[key] = value
     ksp = PETSc.KSP().create(A.getComm())
+    ksp.setOptionsPrefix(prefix)
     ksp.setOperators(A)
     ksp.setType("preonly")
+    ksp.setFromOptions()
     pc = ksp.getPC()
-    pc.setType("lu")
-    pc.setFactorSolverType("mumps")
     pc.setFactorSetUpSolverType()
     F = pc.getFactorMatrix()
-    for key, value in MUMPS_ORDERINGS[spec.mumps_ordering].items():
-        F.setMumpsIcntl(int(key.rsplit("_", 1)[1]), value)
-    F.setMumpsIcntl(14, mumps_headroom(replace(spec, mumps_ooc=ooc)))
-    if ooc:
-        os.environ.setdefault("MUMPS_OOC_TMPDIR", tempfile.gettempdir())
-        F.setMumpsIcntl(22, 1)
     if cap_mb:
         F.setMumpsIcntl(23, cap_mb)
-    return ksp, F
+    return ksp, F, list(mine)
+
+
+def _clear(keys) -> None:
+    """Drop a KSP's options from the database (PETSc 3.18 holds at most 512)."""
+    opts = PETSc.Options()
+    for key in keys:
+        opts.delValue(key)
 
 
 def analyse(A, spec) -> dict:
@@ -126,11 +136,12 @@ def analyse(A, spec) -> dict:
         per process), their sums over the processes ``*_total_mb``, ``ordering``, and
         ``refused`` (MUMPS's INFOG(1); -19 when the cap stopped the factorisation).
     """
-    ksp, F = _factor_ksp(A, spec, ooc=False, cap_mb=1)
+    ksp, F, keys = _factor_ksp(A, spec, ooc=False, cap_mb=1)
     try:
         ksp.getPC().setUp()
     except PETSc.Error:  # the refused factorisation: the analysis's estimates are set
         pass
+    _clear(keys)
     out = dict(entries=_count(F.getMumpsInfog(3)), flops=F.getMumpsRinfog(1),
                in_core_mb=F.getMumpsInfog(16), in_core_total_mb=F.getMumpsInfog(17),
                ooc_mb=F.getMumpsInfog(26), ooc_total_mb=F.getMumpsInfog(27),
@@ -150,13 +161,14 @@ def factorise(A, spec, ooc: bool) -> dict:
         ``used_mb`` and ``used_total_mb`` (MUMPS's memory, largest per process and the
         sum), ``ok`` (INFOG(1) >= 0) and ``x`` (the solution of A x = 1, a PETSc Vec).
     """
-    ksp, F = _factor_ksp(A, spec, ooc=ooc)
+    ksp, F, keys = _factor_ksp(A, spec, ooc=ooc)
     comm = A.getComm().tompi4py()
     comm.Barrier()
     t0 = time.perf_counter()
     ksp.getPC().setUp()
     comm.Barrier()
     t1 = time.perf_counter()
+    _clear(keys)
     b = A.createVecLeft()
     b.set(1.0)
     x = A.createVecRight()
