@@ -11,8 +11,8 @@ COMM = MPI.COMM_WORLD
 
 @pytest.fixture(scope="module")
 def demo_matrix():
-    A, dofs, spec = D.assemble_jacobian(str(CONFIGS / "demo.yaml"), (), COMM)
-    yield A, dofs, spec
+    A, problem = D.assemble_jacobian(str(CONFIGS / "demo.yaml"), (), COMM)
+    yield A, problem.num_dofs(), problem.cfg.solver
     A.destroy()
 
 

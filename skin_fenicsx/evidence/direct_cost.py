@@ -77,13 +77,14 @@ def _count(value) -> float:
 
 
 def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
-    """(Newton matrix at the initial state, dofs, resolved solver record) of a config."""
+    """(Newton matrix at the initial state, the problem) of a config with ``--set``
+    changes.  Keep the problem while the matrix is in use: with dolfinx 0.9 the matrix's
+    communicator is the mesh's and dies with it."""
     from dolfinx import fem
     from dolfinx.fem import petsc as fem_petsc
 
     from ..overrides import load_config_with
     from ..scene import build_problem
-
     from .report import ROOT
 
     path = Path(config)
@@ -91,7 +92,7 @@ def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
     problem = build_problem(cfg, comm)
     A = fem_petsc.assemble_matrix(fem.form(problem.jacobian), bcs=problem.bcs)
     A.assemble()
-    return A, problem.num_dofs(), cfg.solver
+    return A, problem
 
 
 def _factor_ksp(A, spec, ooc: bool, cap_mb: int = 0):
@@ -188,7 +189,8 @@ def factorise(A, spec, ooc: bool) -> dict:
 
 def measure(case: DirectCase, comm=MPI.COMM_WORLD, log=print) -> dict:
     """Estimate, and factorise where the case asks for it; a JSON-ready record."""
-    A, dofs, spec = assemble_jacobian(case.config, case.sets, comm)
+    A, problem = assemble_jacobian(case.config, case.sets, comm)
+    dofs, spec = problem.num_dofs(), problem.cfg.solver
     row = dict(key=case.key, title=case.title, config=case.config, sets=list(case.sets),
                dofs=dofs, ranks=comm.size, estimate=analyse(A, spec))
     log(f"[direct_cost] {case.key}: {dofs} dofs, estimate {row['estimate']}")
@@ -198,6 +200,7 @@ def measure(case: DirectCase, comm=MPI.COMM_WORLD, log=print) -> dict:
         row["factor"] = got
         log(f"[direct_cost] {case.key}: {got}")
     A.destroy()
+    del problem
     gc.collect()  # the problem's forms and spaces, before the next case builds its own
     return row
 
