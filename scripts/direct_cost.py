@@ -57,11 +57,8 @@ def main(argv=None) -> int:
             if comm.rank == 0:  # each case kept as soon as it is measured
                 data.write_text(json.dumps(results, indent=1) + "\n")
         if args.steps > 0:
-            scene = D.first_steps(known["paper-mixed"], args.steps, args.out, comm)
-            scene.update(command=f"skin-fenicsx run configs/full.yaml "
-                                 f"{' '.join('--set ' + s for s in scene['sets'])}",
-                         ranks=comm.size)
-            results["scene"] = scene
+            results["scene"] = D.first_steps(known["paper-mixed"], args.steps, args.out,
+                                             comm)
         results["_meta"] = dict(command=command, ranks=comm.size, revision=revision(),
                                 stack=stack_line(), memory_mb=D.machine_memory_mb(),
                                 load=f"{load0:.1f} / {os.getloadavg()[0]:.1f}")

@@ -76,6 +76,15 @@ def _count(value) -> float:
     return -value * _MILLION if value < 0 else float(value)
 
 
+def _load(config: str, sets):
+    """A config (relative paths: to the repository) with ``--set`` changes."""
+    from ..overrides import load_config_with
+    from .report import ROOT
+
+    path = Path(config)
+    return load_config_with(path if path.is_absolute() else ROOT / path, sets)
+
+
 def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
     """(Newton matrix at the initial state, the problem) of a config with ``--set``
     changes.  Keep the problem while the matrix is in use: with dolfinx 0.9 the matrix's
@@ -83,13 +92,9 @@ def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
     from dolfinx import fem
     from dolfinx.fem import petsc as fem_petsc
 
-    from ..overrides import load_config_with
     from ..scene import build_problem
-    from .report import ROOT
 
-    path = Path(config)
-    cfg = load_config_with(path if path.is_absolute() else ROOT / path, sets)
-    problem = build_problem(cfg, comm)
+    problem = build_problem(_load(config, sets), comm)
     A = fem_petsc.assemble_matrix(fem.form(problem.jacobian), bcs=problem.bcs)
     A.assemble()
     return A, problem
@@ -208,16 +213,16 @@ def measure(case: DirectCase, comm=MPI.COMM_WORLD, log=print) -> dict:
 def first_steps(case: DirectCase, t_end: float, out, comm=MPI.COMM_WORLD) -> dict:
     """Run the scene of ``case`` with its factors out of core to ``t_end`` (s), through
     :func:`skin_fenicsx.scene.run_scene` into ``out``; a JSON-ready record."""
-    from ..overrides import load_config_with
     from ..scene import run_scene
-
-    from .report import ROOT
 
     sets = (*case.sets, "solver.mumps_ooc=true", f"time.t_end={t_end:g}",
             f"output.fields_at=[{t_end:g}]")
-    summary = run_scene(load_config_with(ROOT / case.config, sets), out, overwrite=True,
-                        comm=comm, quiet=True)
-    return dict(key=case.key, sets=list(sets), status=summary["status"],
+    summary = run_scene(_load(case.config, sets), out, overwrite=True, comm=comm,
+                        quiet=True)
+    return dict(key=case.key, sets=list(sets), ranks=comm.size,
+                command=f"skin-fenicsx run {case.config} "
+                        + " ".join(f"--set {s}" for s in sets),
+                status=summary["status"],
                 t_final=summary["t_final"], wall_s=summary["wall_time_s"],
                 stats=summary["steps"], peak_rss_mb=summary["peak_rss_mb_per_rank"],
                 dofs=summary["dofs"], out=str(out))
