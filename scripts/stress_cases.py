@@ -7,6 +7,7 @@ from the JSON file next to the report, which is re-rendered from that file each 
 
     .venv/bin/python scripts/stress_cases.py                   # all sections (about an hour)
     .venv/bin/python scripts/stress_cases.py --sections shock  # one section, others kept
+    .venv/bin/python scripts/stress_cases.py --sections shock --schemes afc  # its rows only
     .venv/bin/python scripts/stress_cases.py --quick           # tiny plan, /tmp by default
     .venv/bin/python scripts/stress_cases.py --report-only     # redraw from the .json
 """
@@ -33,6 +34,9 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--sections", default=",".join(S.SECTIONS), help="comma-separated")
     p.add_argument("--cases", default="", help="comma-separated case keys (default: all)")
+    p.add_argument("--schemes", default="",
+                   help="shock study: comma-separated heat terms (default: all; the stored "
+                        "rows of the others are kept)")
     p.add_argument("--quick", action="store_true", help="tiny plan: checks the plumbing")
     p.add_argument("--no-reference", action="store_true",
                    help="no run of each case with Δt/4 (no probe error column)")
@@ -54,12 +58,15 @@ def main(argv=None) -> int:
         if comm.rank == 0:
             write_report(results, doc, data)
         return 0
-    command = S.command_line(sections, keys, args.quick, args.output, not args.no_reference)
+    schemes = tuple(k for k in args.schemes.split(",") if k)
+    command = S.command_line(sections, keys, args.quick, args.output, not args.no_reference,
+                             schemes)
     plan = S.QUICK if args.quick else S.FULL
     if args.no_reference:
         plan = replace(plan, references=False)
+    plan = replace(plan, shock_schemes=schemes)
     try:
-        S.check_request(sections, keys)
+        S.check_request(sections, keys, schemes)
     except ValueError as exc:
         p.error(str(exc))
     save = (lambda res: write_report(res, None, data)) if comm.rank == 0 else None

@@ -293,6 +293,14 @@ class Physics:
                  "quadrature (with `physics.heat_quadrature: gauss`); Newton cooling takes "
                  "it where the top layer is named.  The flat top layers are where Gauss "
                  "quadrature breaks the maximum principle (docs/stability.md)")
+    heat_limiter: str = param("none", choices=("none", "low_order", "afc"),
+                              help="low_order: artificial diffusion on every pair of heat "
+                                   "rows the Newton matrix couples with a positive entry, "
+                                   "which makes it an M-matrix (discrete maximum principle "
+                                   "on any P1/Q1 mesh, linear); afc: that diffusion taken "
+                                   "back by a flux limiter wherever no new extremum "
+                                   "arises (nonlinear; skin_fenicsx/limiter.py, "
+                                   "docs/stability.md)")
     damage_perfusion: str = param("none", choices=("none", "stasis", "smooth"),
                                   help="perfusion falls with the damage Ω (needs `damage`): "
                                        "stasis: ω_b = 0 where Ω ≥ 1; smooth: ω_b e^(−Ω)")
@@ -840,7 +848,7 @@ def _physics(c: SimpleNamespace):
     """At least one of `physics.mechanics` and `physics.temperature`; `physics.volumetric:
     fbar` or `mixed` needs mechanics; `physics.lumped_capacity` needs temperature;
     `physics.vertex_layers` names layers of the scene, needs temperature and is not given
-    with `physics.heat_quadrature: vertex`."""
+    with `physics.heat_quadrature: vertex`; `physics.heat_limiter` needs temperature."""
     p = c.physics
     if not (p.mechanics or p.temperature):
         _rule_fail(c, "physics", dict(c.raw.get("physics") or {}),
@@ -861,13 +869,15 @@ def _physics(c: SimpleNamespace):
     if p.vertex_layers and not p.temperature:
         _rule_fail(c, "physics.vertex_layers", list(p.vertex_layers),
                    "needs physics.temperature: true")
+    if p.heat_limiter != "none" and not p.temperature:
+        _rule_fail(c, "physics.heat_limiter", p.heat_limiter, "needs physics.temperature: true")
 
 
 def _degree(c: SimpleNamespace):
     """Q2/P2 fields (`physics.volumetric: mixed`, `mesh.degree: 2`) take
     `solver.quadrature_degree` 4 unless given, and refuse less; `mesh.degree: 2` needs
-    volumetric standard, Gauss heat quadrature and consistent capacity, and not the
-    multigrid blocks."""
+    volumetric standard, Gauss heat quadrature, consistent capacity and no heat limiter,
+    and not the multigrid blocks."""
     p, degree = c.physics, c.mesh.degree
     if degree == 2:
         for key, value, ok, why in (
@@ -880,6 +890,9 @@ def _degree(c: SimpleNamespace):
                  "the vertex rule needs P1/Q1 temperature (mesh.degree: 1)"),
                 ("physics.lumped_capacity", p.lumped_capacity, not p.lumped_capacity,
                  "vertex lumping of P2/Q2 gives zero or negative masses; use mesh.degree: 1"),
+                ("physics.heat_limiter", p.heat_limiter, p.heat_limiter == "none",
+                 "the flux correction bounds nodal values, which bound a P1/Q1 field only; "
+                 "use mesh.degree: 1"),
                 ("solver.blocks", c.solver.blocks, c.solver.blocks != "mg",
                  "multigrid reads its levels off the lattice of P1/Q1 nodes; use direct")):
             if not ok:
@@ -1037,7 +1050,7 @@ def sensitivity_names(layers, damage: bool = False) -> list[str]:
 
 def _sensitivity(c: SimpleNamespace):
     """`sensitivity.parameters`: valid names (`all` expands to every one), no repeats;
-    not with the damage feedback (Ω's own sensitivity is not carried)."""
+    not with the damage feedback (Ω's own sensitivity is not carried) nor the heat limiter."""
     names = c.sensitivity.parameters
     if not names:
         return
@@ -1053,6 +1066,10 @@ def _sensitivity(c: SimpleNamespace):
     if c.physics.damage_perfusion != "none":
         _rule_fail(c, "sensitivity.parameters", list(names),
                    "not with physics.damage_perfusion (the sensitivity of Ω is not carried)")
+    if c.physics.heat_limiter != "none":
+        _rule_fail(c, "sensitivity.parameters", list(names),
+                   "not with physics.heat_limiter (the tangent equations differentiate the "
+                   "unlimited scheme)")
     c.sensitivity.parameters = names
 
 

@@ -439,6 +439,18 @@ class SkinProblem:
             out["u"] = np.sort(np.concatenate([out["u"]] + [m[m < n_owned] for m in extra]))
         return out
 
+    def limiter_dofs(self):
+        """What :class:`skin_fenicsx.limiter.HeatLimiter` needs (owned ϑ dofs, the first
+        global row of W, every Dirichlet dof, the mode), or None unless
+        ``physics.heat_limiter``."""
+        if self.cfg.physics.heat_limiter == "none":
+            return None
+        bs = self.W.dofmap.index_map_bs
+        row_start = self.W.dofmap.index_map.local_range[0] * bs
+        dirichlet = np.concatenate([np.asarray(bc.dof_indices()[0], dtype=np.int64)
+                                    for bc in self.bcs] or [np.zeros(0, dtype=np.int64)])
+        return self.field_blocks()["T"], row_start, dirichlet, self.cfg.physics.heat_limiter
+
     def punch_force(self) -> float | None:
         """Force (N) the indenter exerts on the quarter block, positive when it presses.
 

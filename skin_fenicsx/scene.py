@@ -60,7 +60,8 @@ def build_solvers(problem: SkinProblem, cfg: Config, comm=MPI.COMM_WORLD):
     """The Newton solver and the time stepper of a scene's problem."""
     newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
                           problem.field_blocks(), cfg.solver, comm, det_F=problem.det_F(),
-                          degree=cfg.solver.quadrature_degree)
+                          degree=cfg.solver.quadrature_degree,
+                          limiter_dofs=problem.limiter_dofs())
     ind = cfg.indenter
     stepper = TimeStepper(problem, newton, cfg.time,
                           breakpoints=[ind.t_press, ind.t_release, *cfg.output.fields_at],

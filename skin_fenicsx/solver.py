@@ -18,6 +18,7 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from . import compat, linsolve
+from .limiter import HeatLimiter
 from .stepping import point_minimum
 
 __all__ = ["NewtonResult", "NewtonSolver", "DomainGuard"]
@@ -126,7 +127,7 @@ class NewtonSolver:
     STATIONARY = 10.0
 
     def __init__(self, residual, jacobian, w, bcs, blocks: dict, settings, comm=None,
-                 det_F=None, degree: int = 2):
+                 det_F=None, degree: int = 2, limiter_dofs=None):
         self.w, self.bcs, self.settings = w, bcs, settings
         self.comm = comm or w.function_space.mesh.comm
         self.F_form, self.J_form = fem.form(residual), fem.form(jacobian)
@@ -139,6 +140,10 @@ class NewtonSolver:
         self.prefix = f"skin{next(_counter)}_"
         self.snes = PETSc.SNES().create(self.comm)
         self.snes.setOptionsPrefix(self.prefix)
+        # algebraic flux correction of the ϑ rows (physics.heat_limiter): (owned ϑ dofs,
+        # first global row, Dirichlet dofs, mode) from SkinProblem.limiter_dofs
+        self.limiter = None if limiter_dofs is None else \
+            HeatLimiter(self.J_form, *limiter_dofs[:3], comm=self.comm, mode=limiter_dofs[3])
         self._configure()
         self.snes.setFunction(self._residual, self.b)
         # With reuse the preconditioner is built from its own copy P of the Jacobian,
@@ -203,6 +208,8 @@ class NewtonSolver:
         compat.apply_lifting(b, [self.J_form], [self.bcs], [x], -1.0)
         b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
         compat.set_bc(b, self.bcs, x, -1.0)
+        if self.limiter is not None:
+            self.limiter.add_residual(x, b)
         self._timers[0] += _time.perf_counter() - t0
 
     def _jacobian(self, snes, x, A, P):
@@ -212,6 +219,9 @@ class NewtonSolver:
         A.zeroEntries()
         fem_petsc.assemble_matrix(A, self.J_form, bcs=self.bcs)
         A.assemble()
+        if self.limiter is not None:
+            self.limiter.add_jacobian(x, A)
+            A.assemble()
         self._timers[0] += _time.perf_counter() - t0
         if self._fresh or not self.reuse:
             if self.reuse and not self.lag:
@@ -334,6 +344,9 @@ class NewtonSolver:
         if self.guard is not None:
             self.guard.shortened = 0
         t0 = _time.perf_counter()
+        if self.limiter is not None:  # its couplings at the state Newton starts from
+            self.limiter.refresh()
+            self._timers[0] += _time.perf_counter() - t0
         stale = self.reuse and not self._fresh
         self._set_options(True)
         try:
@@ -372,6 +385,6 @@ class NewtonSolver:
     def destroy(self):
         if self.guard is not None:
             self.guard.destroy()
-        for obj in (self.snes, self.A, self.P, self.b, self.x, *self._keep):
+        for obj in (self.snes, self.A, self.P, self.b, self.x, self.limiter, *self._keep):
             if obj is not None:
                 obj.destroy()

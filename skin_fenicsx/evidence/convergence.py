@@ -97,6 +97,7 @@ class Case:
     amg: bool = False  # one-field scenes: GMRES on hypre AMG instead of the direct solver
     mumps: bool = False  # solver.linear: mumps, whatever `auto` would take
     vertex_layers: tuple = ()  # physics.vertex_layers: the vertex rule in these layers only
+    limiter: str = "none"  # physics.heat_limiter
     sets: tuple = ()  # a shipped config's case: further ``--set`` overrides ("key=value")
     tag: str = ""  # names the ``sets`` in the case's folder
 
@@ -113,7 +114,8 @@ class Case:
         return f"{self.mesh}L{self.level}_{self.scheme}_{step}{end}" + \
             ("_lumped" if self.lumped else "") + ("_vertex" if self.heat == "vertex" else "") + \
             ("_kuhn" if self.kuhn else "") + ("_deg2" if self.degree == 2 else "") + \
-            ("_amg" if self.amg else "") + ("_mumps" if self.mumps else "") + vl
+            ("_amg" if self.amg else "") + ("_mumps" if self.mumps else "") + vl + \
+            ("" if self.limiter == "none" else f"_{self.limiter}")
 
     def _vertex_layers_override(self) -> list[str]:
         return (["physics.vertex_layers=[" + ", ".join(self.vertex_layers) + "]"]
@@ -150,6 +152,7 @@ class Case:
         out += ["solver.linear=fieldsplit", "solver.blocks=amg"] if self.amg else []
         out += ["solver.linear=mumps"] if self.mumps else []
         out += self._vertex_layers_override()
+        out += [f"physics.heat_limiter={self.limiter}"] if self.limiter != "none" else []
         return out + self._fields_at_override(stress_times)
 
 

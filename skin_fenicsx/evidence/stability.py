@@ -53,7 +53,8 @@ __all__ = ["Case", "CASES", "Plan", "FULL", "QUICK", "SECTIONS", "base_scene", "
            "violation", "temperature_summary", "probe_distance", "punch_force_error",
            "coupling_number", "Monitor", "run_observed", "run_case", "run_cases", "punch_scene",
            "punch_force", "run_locking", "check_runs", "reference_spread", "SHOCK_MESHES",
-           "SHOCK_SCHEMES", "SHOCK_CONFIG_MESHES", "shock_scene", "mmatrix_check", "run_shock",
+           "SHOCK_SCHEMES", "SHOCK_COUPLED", "SHOCK_CONFIG_MESHES", "merge_shock", "shock_scene",
+           "mmatrix_check", "run_shock",
            "LoadSampler", "run_sections", "check_request", "command_line", "LOCK_NU", "SHOCK_DT"]
 
 log = get_logger("stability")
@@ -310,6 +311,9 @@ class Plan:
     shock_t_end: float = 5.0
     #: shock study: the meshes of other configs (keys of SHOCK_CONFIG_MESHES), heat only
     shock_config_meshes: tuple[str, ...] = ()
+    #: shock study: the heat terms run (keys of SHOCK_SCHEMES; empty: all).  A run of
+    #: some of them keeps the stored rows of the others.
+    shock_schemes: tuple[str, ...] = ()
 
     def scene(self, key: str) -> dict:
         """The scene dict of the hard case ``key`` under this plan.
@@ -909,7 +913,11 @@ SHOCK_SCHEMES = {"consistent": {},
                  "vertex": {"heat_quadrature": "vertex"},
                  # the vertex rule in the two flat top layers only, with lumped capacity
                  "top-vertex": {"lumped_capacity": True,
-                                "vertex_layers": ["stratum_corneum", "viable_epidermis"]}}
+                                "vertex_layers": ["stratum_corneum", "viable_epidermis"]},
+                 # the lumped capacity and the flux-corrected heat rows (skin_fenicsx/limiter.py)
+                 "afc": {"lumped_capacity": True, "heat_limiter": "afc"}}
+#: The heat terms of the coupled shock runs (Δt = 0.5 s on the demo meshes).
+SHOCK_COUPLED = ("consistent", "vertex", "afc")
 
 
 def shock_scene(scheme: str, dt: float, cell: str = "hexahedron", coarse: bool = False,
@@ -1031,9 +1039,11 @@ def run_shock(plan: Plan = FULL, on_run=None) -> dict:
     """
     demo, t_end = tuple(SHOCK_MESHES), plan.shock_t_end
     cells = demo + plan.shock_config_meshes
+    schemes = plan.shock_schemes or tuple(SHOCK_SCHEMES)
     runs = [(cell, dt, scheme, False) for cell in cells for dt in plan.shock_dt
-            for scheme in SHOCK_SCHEMES]
-    runs += [(cell, 0.5, scheme, True) for cell in demo for scheme in ("consistent", "vertex")]
+            for scheme in schemes]
+    runs += [(cell, 0.5, scheme, True) for cell in demo for scheme in SHOCK_COUPLED
+             if scheme in schemes]
     rows = []
     for cell, dt, scheme, mech in runs:
         r = run_case(shock_scene(scheme, dt, cell, plan.coarse, t_end, mech))
@@ -1045,8 +1055,8 @@ def run_shock(plan: Plan = FULL, on_run=None) -> dict:
         if on_run is not None:
             on_run()
     mm = []
-    for cell in cells:
-        for scheme in SHOCK_SCHEMES:
+    for cell in cells:  # the limiter's low-order matrix is an M-matrix by construction
+        for scheme in (sc for sc in schemes if "heat_limiter" not in SHOCK_SCHEMES[sc]):
             r = mmatrix_check(shock_scene(scheme, 0.5, cell, plan.coarse, t_end))
             mm.append(dict(cell=cell, scheme=scheme, **r))
             log.info(f"  M-matrix check {cell} {scheme}: {r}")
@@ -1081,7 +1091,7 @@ class LoadSampler:
 
 
 def command_line(sections, keys=(), quick: bool = False, output=None,
-                 references: bool = True) -> str:
+                 references: bool = True, schemes=()) -> str:
     """The ``scripts/stress_cases.py`` command that runs these sections and cases.
 
     Parameters
@@ -1096,6 +1106,8 @@ def command_line(sections, keys=(), quick: bool = False, output=None,
         The ``--output`` path, if any.
     references
         False: ``--no-reference``.
+    schemes
+        The shock study's heat terms (empty: all).
 
     Returns
     -------
@@ -1111,13 +1123,15 @@ def command_line(sections, keys=(), quick: bool = False, output=None,
         cmd += " --quick"
     if not references:
         cmd += " --no-reference"
+    if schemes:
+        cmd += f" --schemes {','.join(schemes)}"
     if output is not None:
         cmd += f" --output {output}"
     return cmd
 
 
-def check_request(sections, keys=()) -> None:
-    """ValueError naming the unknown sections or case keys, if any.
+def check_request(sections, keys=(), schemes=()) -> None:
+    """ValueError naming the unknown sections, case keys or shock schemes, if any.
 
     Parameters
     ----------
@@ -1125,9 +1139,12 @@ def check_request(sections, keys=()) -> None:
         Section names (see :data:`SECTIONS`).
     keys
         Case keys (see :data:`CASES`).
+    schemes
+        Heat terms of the shock study (see :data:`SHOCK_SCHEMES`).
     """
     known = [c.key for c in CASES]
-    for what, given, valid in (("section", sections, SECTIONS), ("case", keys, known)):
+    for what, given, valid in (("section", sections, SECTIONS), ("case", keys, known),
+                               ("shock scheme", schemes, tuple(SHOCK_SCHEMES))):
         unknown = [s for s in given if s not in valid]
         if unknown:
             raise ValueError(f"unknown {what}(s) {', '.join(unknown)}; "
@@ -1165,7 +1182,7 @@ def run_sections(results: dict, sections, keys=(), plan: Plan = FULL, command: s
         ``results``, with ``meta`` (software versions) and ``runs`` (command, sections,
         revision, date, ranks, load) updated.
     """
-    check_request(sections, keys)
+    check_request(sections, keys, plan.shock_schemes)
     load, rev = LoadSampler(), revision()  # the code this process runs
 
     def store_case(key, r):
@@ -1184,7 +1201,8 @@ def run_sections(results: dict, sections, keys=(), plan: Plan = FULL, command: s
         elif sec == "locking":
             results["locking"] = run_locking(plan, on_run=load.sample)
         else:
-            results["shock"] = run_shock(plan, on_run=load.sample)
+            results["shock"] = merge_shock(results.get("shock"),
+                                           run_shock(plan, on_run=load.sample))
     load.sample()
     results["meta"] = dict(versions=compat.versions())
     record = dict(command=command, sections=list(sections), cases=list(keys),
@@ -1192,6 +1210,26 @@ def run_sections(results: dict, sections, keys=(), plan: Plan = FULL, command: s
                   ranks=comm.size, load=load.summary())
     _add_run(results, record, replace=everything)
     return results
+
+
+def merge_shock(old: dict | None, new: dict) -> dict:
+    """The shock results ``new`` with the rows and M-matrix checks of ``old`` that it does
+    not repeat (same cell, Δt, heat terms and model; same cell and heat terms), in the
+    order of :data:`SHOCK_SCHEMES`.  ``old`` of another end time is dropped."""
+    if not old or old.get("t_end") != new["t_end"]:
+        return new
+    order = {k: i for i, k in enumerate(SHOCK_SCHEMES)}
+
+    def merged(name, key):
+        seen = {key(r) for r in new[name]}
+        rows = [r for r in old.get(name, []) if key(r) not in seen] + new[name]
+        cells = list(dict.fromkeys(r["cell"] for r in old.get(name, []) + new[name]))
+        return sorted(rows, key=lambda r: (r.get("mechanics", False), cells.index(r["cell"]),
+                                           r.get("dt", 0.0), order.get(r["scheme"], 99)))
+
+    return dict(new, rows=merged("rows", lambda r: (r["cell"], r["dt"], r["scheme"],
+                                                    r["mechanics"])),
+                mmatrix=merged("mmatrix", lambda r: (r["cell"], r["scheme"])))
 
 
 def _add_run(results: dict, record: dict, replace: bool) -> None:

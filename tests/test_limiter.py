@@ -1,0 +1,162 @@
+"""The algebraic flux correction of the heat rows (``physics.heat_limiter``,
+skin_fenicsx/limiter.py).
+
+* The limiter on made-up fluxes: α_ij = α_ji (so the correction conserves heat), no
+  antidiffusion into a local extremum, full antidiffusion where nothing is at an
+  extremum.
+* The low-order matrix of the demo mesh's extruded tetrahedra is an M-matrix where the
+  Galerkin one is not, and its residual is linear with the exact Jacobian (one Newton
+  iteration per step).
+* The 90 °C shock on the extruded tetrahedra at Δt = 0.05 s, where every quadrature
+  option leaves an undershoot of 0.15 K: with the limiter no node falls below 37 °C.
+* The config rules of the key.
+
+No expected number comes from a run: every check is an identity or a property the
+method must have.
+"""
+
+import numpy as np
+import pytest
+from dolfinx import fem
+import dolfinx.fem.petsc as fem_petsc
+from mpi4py import MPI
+
+from skin_fenicsx import limiter as L
+from skin_fenicsx.config import ConfigError, config_from_dict
+from skin_fenicsx.evidence import stability as ST
+from skin_fenicsx.scene import build_problem
+
+COMM = MPI.COMM_WORLD
+
+
+def _chain(T):
+    """A 1D chain of nodes, each coupled to both neighbours with d = 1 and |l| = 1."""
+    n = len(T)
+    rows = np.array([i for i in range(n) for j in (i - 1, i + 1) if 0 <= j < n])
+    cols = np.array([j for i in range(n) for j in (i - 1, i + 1) if 0 <= j < n])
+    d = np.ones(len(rows))
+    R_plus, R_minus, f = L.bound_factors(rows, n, d, d, T[rows], T[cols])
+    alpha, g = L.limited_correction(rows, n, f, R_plus[rows], R_minus[rows], R_plus[cols],
+                                    R_minus[cols])
+    return rows, cols, f, alpha, g
+
+
+def test_the_limiter_is_symmetric_and_conserves_heat():
+    T = np.array([37.0, 37.0, 90.0, 60.0, 61.0, 40.0, 37.5])
+    rows, cols, f, alpha, g = _chain(T)
+    pair = {(i, j): a for i, j, a in zip(rows, cols, alpha)}
+    assert all(pair[(i, j)] == pair[(j, i)] for i, j in pair)
+    assert np.allclose(f[np.lexsort((cols, rows))], -f[np.lexsort((rows, cols))])
+    assert abs(g.sum()) < 1e-12 * np.abs(f).sum()
+    assert ((alpha >= 0.0) & (alpha <= 1.0)).all()
+
+
+def test_no_antidiffusion_enters_a_local_extremum():
+    """At a local maximum every flux into it is antidiffusive and cancelled: its row
+    gets the whole low-order diffusion back (the correction is the raw flux sum)."""
+    T = np.array([37.0, 40.0, 90.0, 60.0, 61.0, 40.0, 37.5])
+    rows, cols, f, alpha, g = _chain(T)
+    for node in (2, 4):  # local maxima
+        mine = rows == node
+        assert (f[mine] >= 0.0).all() and (alpha[mine] == 0.0).all()
+        assert g[node] == pytest.approx(f[mine].sum())
+    assert (alpha[(rows == 0) | (rows == 6)] <= 1.0).all()
+
+
+def test_a_monotone_profile_keeps_the_galerkin_scheme():
+    """On a strictly monotone chain no inner node is an extremum: every flux between
+    inner nodes is taken back in full (α = 1)."""
+    T = np.linspace(37.0, 90.0, 9) ** 1.3
+    rows, cols, f, alpha, g = _chain(T)
+    inner = (rows > 0) & (rows < 8) & (cols > 0) & (cols < 8)
+    assert np.all(alpha[inner] == 1.0), alpha
+
+
+def _tet_shock(scheme, **physics):
+    data = ST.shock_scene(scheme, 0.05, "tetrahedron", t_end=0.5)
+    data["physics"].update(physics)
+    return data
+
+
+def test_the_low_order_matrix_of_the_extruded_tetrahedra_is_an_m_matrix():
+    """The Newton matrix of the heat-only shock on the demo's extruded tetrahedra (lumped
+    capacity) has positive off-diagonal entries; with the low-order diffusion added
+    (``low_order``: α = 0) none is left, and its row sums are unchanged."""
+    cfg = config_from_dict(_tet_shock("lumped", heat_limiter="low_order"))
+    problem = build_problem(cfg, COMM)
+    problem.set_time(0.05, 0.05)
+    J = fem.form(problem.jacobian)
+    T_owned, row_start, bcs, mode = problem.limiter_dofs()
+    lim = L.HeatLimiter(J, T_owned, row_start, np.zeros(0, dtype=np.int64), COMM, mode)
+    lim.refresh()
+    A = fem_petsc.assemble_matrix(J)
+    A.assemble()
+    before = _offdiag_max(A)
+    sums = A.getRowSum().array.copy()
+    x = A.createVecRight()
+    x.array[:] = problem.w.x.array[:len(x.array)]
+    lim.add_jacobian(x, A)
+    A.assemble()
+    after = _offdiag_max(A)
+    assert COMM.allreduce(before, op=MPI.MAX) > 1e-3
+    assert COMM.allreduce(after, op=MPI.MAX) <= 1e-12
+    assert np.allclose(A.getRowSum().array, sums, rtol=1e-12, atol=1e-9 * np.abs(sums).max())
+    lim.destroy()
+    A.destroy()
+
+
+def _offdiag_max(A) -> float:
+    """The largest off-diagonal entry relative to its row's diagonal (owned rows)."""
+    indptr, cols, vals = A.getValuesCSR()
+    r0 = A.getOwnershipRange()[0]
+    worst = -np.inf
+    for i in range(len(indptr) - 1):
+        c, v = cols[indptr[i]:indptr[i + 1]], vals[indptr[i]:indptr[i + 1]]
+        diag, off = v[c == r0 + i], v[c != r0 + i]
+        if diag.size and off.size:
+            worst = max(worst, float(off.max() / diag[0]))
+    return worst
+
+
+def test_the_low_order_scheme_has_the_exact_jacobian():
+    """``low_order`` adds a constant matrix to a linear heat equation: with its exact
+    Jacobian Newton takes as many iterations as without it (one per step, and more at
+    the first, where the patch's data enter), and no node leaves [37, 90]."""
+    r = ST.run_case(_tet_shock("lumped", heat_limiter="low_order"), COMM)
+    plain = ST.run_case(_tet_shock("lumped"), COMM)
+    assert r["status"] == plain["status"] == "converged", r
+    assert r["steps"] == plain["steps"] and r["newton"] == plain["newton"], (r, plain)
+    assert r["violation_cold_K"] < 1e-9 and r["violation_hot_K"] < 1e-9, r
+
+
+def test_the_flux_limiter_keeps_the_shock_on_the_extruded_tetrahedra_in_bounds():
+    """The 90 °C shock cooled towards 37 °C on the demo's extruded tetrahedra at
+    Δt = 0.05 s: the lumped capacity (and every vertex-rule option, docs/stability.md)
+    leaves a node 0.15 K below 37 °C; with the flux limiter none falls below it."""
+    lumped = ST.run_case(_tet_shock("lumped"), COMM)
+    assert lumped["violation_cold_K"] > 0.1, lumped
+    afc = ST.run_case(_tet_shock("afc"), COMM)
+    assert afc["status"] == "converged" and afc["cutbacks"] == 0, afc
+    assert afc["violation_cold_K"] < 1e-9 and afc["violation_hot_K"] < 1e-9, afc
+
+
+@pytest.mark.parametrize("physics, key", [
+    ({"mechanics": True, "temperature": False, "heat_limiter": "afc"}, "physics.heat_limiter"),
+])
+def test_the_limiter_needs_temperature(physics, key):
+    data = ST.shock_scene("consistent", 0.5, coarse=True, t_end=1.0)
+    data["physics"].update(physics)
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        config_from_dict(data)
+
+
+def test_the_limiter_refuses_quadratic_temperature_and_sensitivities():
+    data = ST.shock_scene("afc", 0.5, coarse=True, t_end=1.0)
+    data["mesh"]["degree"] = 2
+    data["physics"]["lumped_capacity"] = False
+    with pytest.raises(ConfigError, match=r"physics\.heat_limiter.*afc"):
+        config_from_dict(data)
+    data = ST.shock_scene("afc", 0.5, coarse=True, t_end=1.0)
+    data["sensitivity"] = {"parameters": ["dermis.k0"]}
+    with pytest.raises(ConfigError, match=r"sensitivity\.parameters.*heat_limiter"):
+        config_from_dict(data)
