@@ -175,7 +175,7 @@ class HeatLimiter:
     # -------------------------------------------------------------- callbacks
     def _alpha(self, x, update: bool = True):
         p = self._parts
-        T = x.array[self.T_owned].copy()
+        T = x.getArray(readonly=True)[self.T_owned].copy()  # SNES locks x
         T_i, T_j = T[p["rows"]], self._gather(T)
         if self.mode == "low_order":  # α = 0: the linear low-order scheme
             f = p["d"] * (T_i - T_j)
@@ -206,7 +206,7 @@ class HeatLimiter:
         """
         p = self._parts
         alpha, g = self._alpha(x)
-        lift = np.where(p["col_bc"], self._gather(b.array[self.T_owned]), 0.0)
+        lift = np.where(p["col_bc"], self._gather(b.getArray(readonly=True)[self.T_owned]), 0.0)
         g += np.bincount(p["rows"], (1.0 - alpha) * p["d"] * lift, minlength=self.n)
         g[self.bc_row] = 0.0
         with b.localForm() as local:  # owned entries first

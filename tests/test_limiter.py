@@ -160,3 +160,47 @@ def test_the_limiter_refuses_quadratic_temperature_and_sensitivities():
     data["sensitivity"] = {"parameters": ["dermis.k0"]}
     with pytest.raises(ConfigError, match=r"sensitivity\.parameters.*heat_limiter"):
         config_from_dict(data)
+
+
+def test_the_flux_limiter_converges_at_large_steps_on_the_flat_hexahedra():
+    """Δt = 0.5 s on the demo's hexahedra from the 90 °C jump: with α free at every
+    iterate Newton cycles between limiter states (and cuts back); α that may only fall
+    within a solve settles, and Newton converges at every step."""
+    r = ST.run_case(ST.shock_scene("afc", 0.5, "hexahedron", t_end=2.5), COMM)
+    assert r["status"] == "converged" and r["cutbacks"] == 0, r
+    assert r["violation_cold_K"] < 1e-9 and r["violation_hot_K"] < 1e-9, r
+
+
+def _made_up(variant, errors, under):
+    return dict(scene="rigid_conductor", mesh="G1", scheme="bdf2", dt=0.5, variant=variant,
+                status="completed", dofs=10, wall_s=1.0, steps=2, newton=2, cutbacks=0,
+                probe_error_K=errors, probes=["sc", "d"], run="x",
+                undershoot_K={"0.05": under, "0.5": under / 2})
+
+
+def test_the_cost_report_compares_each_option_with_the_gauss_run():
+    from skin_fenicsx.evidence import limiter_cost as C
+    results = dict(ranks=1, cost_limit_K=0.1, rows=[
+        _made_up("Gauss", [1.0, 2.0], 9.0),
+        _made_up("lumped capacity", [1.05, 1.5], 5.0),
+        _made_up("flux limiter", [1.0, 2.5], 0.0)])
+    text = " ".join(C.findings(results))
+    assert "lumped capacity: undershoots by up to 5 K, costs +0.05 K (within 0.1 K)" in text
+    assert "flux limiter: keeps the maximum principle, costs +0.50 K (over 0.1 K)" in text
+    page = C.render(results, "scripts/limiter_cost.py")
+    assert "| rigid_conductor, G1, BDF2, Δt 0.5 s | flux limiter |" in page
+    assert "0 / 0" in page and "9 / 4.5" in page
+
+
+def test_a_shock_run_of_one_scheme_keeps_the_stored_rows_of_the_others():
+    old = dict(t_end=5.0, rows=[dict(cell="hexahedron", dt=0.5, scheme=s, mechanics=m, v=1)
+                                for s in ("consistent", "afc") for m in (False, True)],
+               mmatrix=[dict(cell="hexahedron", scheme="consistent", n=1)])
+    new = dict(t_end=5.0, rows=[dict(cell="hexahedron", dt=0.5, scheme="afc", mechanics=False,
+                                     v=2)], mmatrix=[])
+    merged = ST.merge_shock(old, new)
+    keys = [(r["scheme"], r["mechanics"], r["v"]) for r in merged["rows"]]
+    assert keys == [("consistent", False, 1), ("afc", False, 2), ("consistent", True, 1),
+                    ("afc", True, 1)]
+    assert merged["mmatrix"] == old["mmatrix"]
+    assert ST.merge_shock(dict(old, t_end=2.5), new) == new

@@ -451,10 +451,16 @@ def _shock_section(shock: dict) -> list[str]:
          "`physics.lumped_capacity`), *vertex* (capacity, conduction, perfusion and "
          "metabolic heat by the vertex rule, `physics.heat_quadrature: vertex`), "
          "*top-vertex* (the lumped capacity, and the vertex rule in the stratum corneum and "
-         "viable epidermis only, `physics.vertex_layers`). What each costs in accuracy on "
+         "viable epidermis only, `physics.vertex_layers`), *afc* (the lumped capacity and "
+         "the algebraic flux correction of the heat rows, `physics.heat_limiter: afc`, "
+         "skin_fenicsx/limiter.py: low-order diffusion wherever the Newton matrix couples "
+         "two nodes with a positive entry, taken back by a limiter except where it would "
+         "make a new extremum; no M-matrix check, its low-order matrix is one by "
+         "construction). What each costs in accuracy on "
          "the probe curves of the paper's scenes, against the converged reference, is in "
          "docs/accuracy.md (rows *lumped capacity*, *vertex-rule heat terms*, *vertex rule "
-         "in stratum corneum and viable epidermis* and *Kuhn tetrahedra*).", "",
+         "in stratum corneum and viable epidermis* and *Kuhn tetrahedra*) and, side by side "
+         "with this undershoot, in docs/limiter_cost.md.", "",
          table(["model", "cell", "Δt s", "heat terms", "ϑ min °C (t s)",
                 "where (x, y, depth) mm", "ϑ max °C", "cold allowance K",
                 "violation below K", "violation above K"],
