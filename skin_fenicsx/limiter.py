@@ -181,6 +181,9 @@ class HeatLimiter:
             f = p["d"] * (T_i - T_j)
             return np.zeros_like(f), np.bincount(p["rows"], f, minlength=self.n)
         R_plus, R_minus, f = bound_factors(p["rows"], self.n, p["d"], p["l"], T_i, T_j)
+        # a Dirichlet node keeps its data whatever flows in: it sets no bound, else the
+        # hot patch (the largest ϑ) would veto every antidiffusive flux to its neighbours
+        R_plus[self.bc_row], R_minus[self.bc_row] = 1.0, 1.0
         alpha, _ = limited_correction(p["rows"], self.n, f, R_plus[p["rows"]],
                                       R_minus[p["rows"]], self._gather(R_plus),
                                       self._gather(R_minus))
