@@ -67,7 +67,8 @@ def low_order(indptr, cols, vals, row0: int):
 def bound_factors(rows, n: int, d, l_abs, T_i, T_j):
     """Zalesak's nodal factors R^+ and R^- (length ``n``) and the raw fluxes f_ij.
 
-    ``T_i`` and ``T_j`` are ϑ at the row and column node of every entry.
+    ``T_i`` and ``T_j`` are ϑ at the row and column node of every entry; ``rows`` is
+    sorted.
     """
     f = d * (T_i - T_j)
     P_plus = np.bincount(rows, np.maximum(f, 0.0), minlength=n)
@@ -77,9 +78,12 @@ def bound_factors(rows, n: int, d, l_abs, T_i, T_j):
     q = np.bincount(rows, l_abs + d, minlength=n)
     T_own = np.zeros(n)
     T_own[rows] = T_i
+    # rows are sorted (CSR order): reduce each row's run of entries
     hi, lo = np.full(n, -np.inf), np.full(n, np.inf)
-    np.maximum.at(hi, rows, T_j)
-    np.minimum.at(lo, rows, T_j)
+    if len(rows):
+        starts = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+        hi[rows[starts]] = np.maximum.reduceat(T_j, starts)
+        lo[rows[starts]] = np.minimum.reduceat(T_j, starts)
     Q_plus = q * np.maximum(hi - T_own, 0.0)
     Q_minus = q * np.minimum(lo - T_own, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -231,9 +235,8 @@ class HeatLimiter:
         off = rows_ok & ~p["col_bc"] & (w != 0.0)
         # CSR over the owned rows of the state: each ϑ row its diagonal and off-diagonals
         n_rows = A.getLocalSize()[0]
-        count = np.zeros(n_rows, dtype=np.int64)
-        np.add.at(count, self.T_owned, 1)
-        np.add.at(count, self.T_owned[p["rows"][off]], 1)
+        count = np.bincount(self.T_owned, minlength=n_rows) + \
+            np.bincount(self.T_owned[p["rows"][off]], minlength=n_rows)
         indptr = np.concatenate([[0], np.cumsum(count)]).astype(PETSc.IntType)
         order = np.argsort(np.concatenate([self.T_owned, self.T_owned[p["rows"][off]]]),
                            kind="stable")
