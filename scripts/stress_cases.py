@@ -37,6 +37,9 @@ def main(argv=None) -> int:
     p.add_argument("--schemes", default="",
                    help="shock study: comma-separated heat terms (default: all; the stored "
                         "rows of the others are kept)")
+    p.add_argument("--shock-meshes", default=None,
+                   help="shock study: the other configs' meshes, ';'-separated labels of "
+                        "SHOCK_CONFIG_MESHES (default: all; '' for the demo meshes only)")
     p.add_argument("--quick", action="store_true", help="tiny plan: checks the plumbing")
     p.add_argument("--no-reference", action="store_true",
                    help="no run of each case with Δt/4 (no probe error column)")
@@ -61,10 +64,18 @@ def main(argv=None) -> int:
     schemes = tuple(k for k in args.schemes.split(",") if k)
     command = S.command_line(sections, keys, args.quick, args.output, not args.no_reference,
                              schemes)
+    if args.shock_meshes is not None:
+        command += f" --shock-meshes '{args.shock_meshes}'"
     plan = S.QUICK if args.quick else S.FULL
     if args.no_reference:
         plan = replace(plan, references=False)
     plan = replace(plan, shock_schemes=schemes)
+    if args.shock_meshes is not None:
+        meshes = tuple(m for m in args.shock_meshes.split(";") if m)
+        unknown = [m for m in meshes if m not in S.SHOCK_CONFIG_MESHES]
+        if unknown:
+            p.error(f"--shock-meshes: unknown {unknown}; known: {list(S.SHOCK_CONFIG_MESHES)}")
+        plan = replace(plan, shock_config_meshes=meshes)
     try:
         S.check_request(sections, keys, schemes)
     except ValueError as exc:
