@@ -767,8 +767,11 @@ def test_quick_cli_writes_the_report(tmp_path):
     assert len(results["locking"]["rows"]) == n_lock * len(ST.LOCK_NU) * \
         len(ST.QUICK.lock_volumetric)
     n_mesh, n_scheme = len(ST.SHOCK_MESHES), len(ST.SHOCK_SCHEMES)
-    assert len(results["shock"]["rows"]) == n_mesh * (n_scheme * len(ST.QUICK.shock_dt) + 2)
-    assert len(results["shock"]["mmatrix"]) == n_mesh * n_scheme
+    assert len(results["shock"]["rows"]) == \
+        n_mesh * (n_scheme * len(ST.QUICK.shock_dt) + len(ST.SHOCK_COUPLED))
+    # no M-matrix check of the flux limiter (its low-order matrix is one by construction)
+    limited = sum("heat_limiter" in keys for keys in ST.SHOCK_SCHEMES.values())
+    assert len(results["shock"]["mmatrix"]) == n_mesh * (n_scheme - limited)
     assert not re.search(r"\bnan\b", page)
     bad = subprocess.run([sys.executable, str(ROOT / "scripts" / "stress_cases.py"),
                           "--sections", "nonsense", "--output", str(tmp_path / "x.md")],
