@@ -43,10 +43,9 @@ from __future__ import annotations
 
 import numpy as np
 import dolfinx.fem.petsc as fem_petsc
-from mpi4py import MPI
 from petsc4py import PETSc
 
-__all__ = ["HeatLimiter", "low_order", "bound_factors", "limited_correction"]
+__all__ = ["HeatLimiter", "low_order", "bound_factors", "limited_alpha", "correction"]
 
 
 def low_order(indptr, cols, vals, row0: int):
@@ -92,17 +91,20 @@ def bound_factors(rows, n: int, d, l_abs, T_i, T_j):
     return R_plus, R_minus, f
 
 
-def limited_correction(rows, n: int, f, R_plus_i, R_minus_i, R_plus_j, R_minus_j):
-    """α_ij (= α_ji) and the residual correction Σ_j (1 − α_ij) f_ij of each row (length
-    ``n``); the R arguments are the factors at the row node (``_i``) and column node
-    (``_j``) of every entry."""
+def limited_alpha(f, R_plus_i, R_minus_i, R_plus_j, R_minus_j):
+    """α_ij (= α_ji) of every entry; the R arguments are the factors at the row node
+    (``_i``) and column node (``_j``) of every entry."""
     # f = 0 (ϑ_i = ϑ_j) moves nothing; its α, which weights the Jacobian, is the
     # smallest of the four factors, the same seen from either node
-    alpha = np.where(f > 0.0, np.minimum(R_plus_i, R_minus_j),
-                     np.where(f < 0.0, np.minimum(R_minus_i, R_plus_j),
-                              np.minimum(np.minimum(R_plus_i, R_minus_i),
-                                         np.minimum(R_plus_j, R_minus_j))))
-    return alpha, np.bincount(rows, (1.0 - alpha) * f, minlength=n)
+    return np.where(f > 0.0, np.minimum(R_plus_i, R_minus_j),
+                    np.where(f < 0.0, np.minimum(R_minus_i, R_plus_j),
+                             np.minimum(np.minimum(R_plus_i, R_minus_i),
+                                        np.minimum(R_plus_j, R_minus_j))))
+
+
+def correction(rows, n: int, alpha, f):
+    """The residual correction Σ_j (1 − α_ij) f_ij of each row (length ``n``)."""
+    return np.bincount(rows, (1.0 - alpha) * f, minlength=n)
 
 
 class HeatLimiter:
@@ -133,8 +135,6 @@ class HeatLimiter:
         self.bc_row = np.isin(self.T_owned, np.asarray(dirichlet, dtype=np.int64))
         self.A = fem_petsc.create_matrix(J_form)
         self._parts = None  # per-solve data (:meth:`refresh`)
-        self.active = 0  # entries with α < 1 at the last residual
-        self.entries = 0
 
     # ------------------------------------------------------------------ set-up
     def refresh(self):
@@ -183,14 +183,14 @@ class HeatLimiter:
         T_i, T_j = T[p["rows"]], self._gather(T)
         if self.mode == "low_order":  # α = 0: the linear low-order scheme
             f = p["d"] * (T_i - T_j)
-            return np.zeros_like(f), np.bincount(p["rows"], f, minlength=self.n)
+            alpha = np.zeros_like(f)
+            return alpha, correction(p["rows"], self.n, alpha, f)
         R_plus, R_minus, f = bound_factors(p["rows"], self.n, p["d"], p["l"], T_i, T_j)
         # a Dirichlet node keeps its data whatever flows in: it sets no bound, else the
         # hot patch (the largest ϑ) would veto every antidiffusive flux to its neighbours
         R_plus[self.bc_row], R_minus[self.bc_row] = 1.0, 1.0
-        alpha, _ = limited_correction(p["rows"], self.n, f, R_plus[p["rows"]],
-                                      R_minus[p["rows"]], self._gather(R_plus),
-                                      self._gather(R_minus))
+        alpha = limited_alpha(f, R_plus[p["rows"]], R_minus[p["rows"]], self._gather(R_plus),
+                              self._gather(R_minus))
         # α may only fall within a Newton solve, from its first iterate on (the start
         # state is a prediction): the iteration cannot cycle between limiter states,
         # and once α settles Newton has the exact Jacobian
@@ -200,8 +200,7 @@ class HeatLimiter:
             self._evals += 1
             if self._evals > 1:
                 self._floor = alpha
-        g = np.bincount(p["rows"], (1.0 - alpha) * f, minlength=self.n)
-        return alpha, g
+        return alpha, correction(p["rows"], self.n, alpha, f)
 
     def add_residual(self, x, b):
         """b += Σ_j (1 − α_ij) f_ij on the owned ϑ rows that are not Dirichlet rows.
@@ -214,15 +213,10 @@ class HeatLimiter:
         p = self._parts
         alpha, g = self._alpha(x)
         lift = np.where(p["col_bc"], self._gather(b.getArray(readonly=True)[self.T_owned]), 0.0)
-        g += np.bincount(p["rows"], (1.0 - alpha) * p["d"] * lift, minlength=self.n)
+        g += correction(p["rows"], self.n, alpha, p["d"] * lift)
         g[self.bc_row] = 0.0
         with b.localForm() as local:  # owned entries first
             local.array[self.T_owned] += g
-        active = alpha < 1.0 - 1e-12
-        self.active = self.comm.allreduce(int(np.count_nonzero(active & (self._parts["d"] > 0))),
-                                          op=MPI.SUM)
-        self.entries = self.comm.allreduce(int(np.count_nonzero(self._parts["d"] > 0)),
-                                           op=MPI.SUM)
 
     def add_jacobian(self, x, A):
         """A += the low-order diffusion weighted with 1 − α (at the current state) on the

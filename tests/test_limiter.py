@@ -36,8 +36,8 @@ def _chain(T):
     cols = np.array([j for i in range(n) for j in (i - 1, i + 1) if 0 <= j < n])
     d = np.ones(len(rows))
     R_plus, R_minus, f = L.bound_factors(rows, n, d, d, T[rows], T[cols])
-    alpha, g = L.limited_correction(rows, n, f, R_plus[rows], R_minus[rows], R_plus[cols],
-                                    R_minus[cols])
+    alpha = L.limited_alpha(f, R_plus[rows], R_minus[rows], R_plus[cols], R_minus[cols])
+    g = L.correction(rows, n, alpha, f)
     return rows, cols, f, alpha, g
 
 
