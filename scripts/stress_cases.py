@@ -63,9 +63,7 @@ def main(argv=None) -> int:
         return 0
     schemes = tuple(k for k in args.schemes.split(",") if k)
     command = S.command_line(sections, keys, args.quick, args.output, not args.no_reference,
-                             schemes)
-    if args.shock_meshes is not None:
-        command += f" --shock-meshes '{args.shock_meshes}'"
+                             schemes, args.shock_meshes)
     plan = S.QUICK if args.quick else S.FULL
     if args.no_reference:
         plan = replace(plan, references=False)

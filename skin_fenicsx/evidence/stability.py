@@ -1091,7 +1091,7 @@ class LoadSampler:
 
 
 def command_line(sections, keys=(), quick: bool = False, output=None,
-                 references: bool = True, schemes=()) -> str:
+                 references: bool = True, schemes=(), shock_meshes=None) -> str:
     """The ``scripts/stress_cases.py`` command that runs these sections and cases.
 
     Parameters
@@ -1108,6 +1108,8 @@ def command_line(sections, keys=(), quick: bool = False, output=None,
         False: ``--no-reference``.
     schemes
         The shock study's heat terms (empty: all).
+    shock_meshes
+        The ``--shock-meshes`` argument, if any.
 
     Returns
     -------
@@ -1125,6 +1127,8 @@ def command_line(sections, keys=(), quick: bool = False, output=None,
         cmd += " --no-reference"
     if schemes:
         cmd += f" --schemes {','.join(schemes)}"
+    if shock_meshes is not None:
+        cmd += f" --shock-meshes '{shock_meshes}'"
     if output is not None:
         cmd += f" --output {output}"
     return cmd
