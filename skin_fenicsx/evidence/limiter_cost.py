@@ -134,17 +134,20 @@ def _cost(row: dict, base: dict | None) -> float | None:
     return float(np.max(np.subtract(row["probe_error_K"], base["probe_error_K"])))
 
 
-def _settings_of(rows):
-    return list(dict.fromkeys((r["scene"], r["mesh"], r["scheme"], r["dt"]) for r in rows))
+def _groups(rows):
+    """(setting, its rows, its Gauss row or None) in the order of the rows."""
+    def key(r):
+        return r["scene"], r["mesh"], r["scheme"], r["dt"]
+    for k in dict.fromkeys(key(r) for r in rows):
+        group = [r for r in rows if key(r) == k]
+        yield Setting(*k), group, next((r for r in group if r["variant"] == "Gauss"), None)
 
 
 def findings(results: dict) -> list[str]:
     """One sentence per setting: which options keep the maximum principle (no undershoot
     above 1e-6 K at any Δt of the shock study) and what each costs against Gauss."""
     out = []
-    for key in _settings_of(results["rows"]):
-        rows = [r for r in results["rows"] if (r["scene"], r["mesh"], r["scheme"], r["dt"]) == key]
-        base = next((r for r in rows if r["variant"] == "Gauss"), None)
+    for setting, rows, base in _groups(results["rows"]):
         parts = []
         for r in rows:
             if r["variant"] == "Gauss":
@@ -158,21 +161,18 @@ def findings(results: dict) -> list[str]:
             parts.append(f"{r['variant']}: {keeps}, costs "
                          + ("—" if cost is None else f"{cost:+.2f} K")
                          + (" (within" if ok else " (over") + f" {results['cost_limit_K']:g} K)")
-        out.append(f"- {Setting(*key).label}: " + "; ".join(parts) + ".")
+        out.append(f"- {setting.label}: " + "; ".join(parts) + ".")
     return out
 
 
 def render(results: dict, command: str) -> str:
     """The Markdown page."""
     rows = []
-    for key in _settings_of(results["rows"]):
-        group = [r for r in results["rows"]
-                 if (r["scene"], r["mesh"], r["scheme"], r["dt"]) == key]
-        base = next((r for r in group if r["variant"] == "Gauss"), None)
+    for setting, group, base in _groups(results["rows"]):
         for r in group:
             errs = r["probe_error_K"] or [None] * len(r["probes"])
             under = r.get("undershoot_K") or {}
-            rows.append([Setting(*key).label, r["variant"], r["status"], r["dofs"], r["steps"],
+            rows.append([setting.label, r["variant"], r["status"], r["dofs"], r["steps"],
                          r["newton"], r["cutbacks"], r["wall_s"], *errs, _cost(r, base),
                          " / ".join(f"{under[k]:.3g}" for k in sorted(under, key=float))
                          if under else "—"])
