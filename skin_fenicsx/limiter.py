@@ -135,6 +135,7 @@ class HeatLimiter:
         self.bc_row = np.isin(self.T_owned, np.asarray(dirichlet, dtype=np.int64))
         self.A = fem_petsc.create_matrix(J_form)
         self._parts = None  # per-solve data (:meth:`refresh`)
+        self._last = None  # (ϑ, α) of the last residual, for the Jacobian at that state
 
     # ------------------------------------------------------------------ set-up
     def refresh(self):
@@ -153,7 +154,7 @@ class HeatLimiter:
         rows, off, d, l_abs = low_order(indptr, cols, vals, row0)
         keep = off & ((d > 0.0) | (l_abs > 0.0))
         self._destroy_parts()
-        self._floor, self._evals = None, 0
+        self._floor, self._evals, self._last = None, 0, None
         uniq, pos = np.unique(cols[keep], return_inverse=True)
         tmpl = S.createVecRight()
         seq = PETSc.Vec().createSeq(len(uniq), comm=PETSc.COMM_SELF)
@@ -212,6 +213,7 @@ class HeatLimiter:
         """
         p = self._parts
         alpha, g = self._alpha(x)
+        self._last = (x.getArray(readonly=True)[self.T_owned].copy(), alpha)
         lift = np.where(p["col_bc"], self._gather(b.getArray(readonly=True)[self.T_owned]), 0.0)
         g += correction(p["rows"], self.n, alpha, p["d"] * lift)
         g[self.bc_row] = 0.0
@@ -222,7 +224,11 @@ class HeatLimiter:
         """A += the low-order diffusion weighted with 1 − α (at the current state) on the
         ϑ rows that are not Dirichlet rows; A must be assembled again after."""
         p = self._parts
-        alpha, _ = self._alpha(x, update=False)
+        T = x.getArray(readonly=True)[self.T_owned]
+        if self._last is not None and np.array_equal(self._last[0], T):
+            alpha = self._last[1]  # SNES evaluates the Jacobian where it just took F
+        else:
+            alpha, _ = self._alpha(x, update=False)
         w = (1.0 - alpha) * p["d"]
         rows_ok = ~self.bc_row[p["rows"]]
         diag = np.bincount(p["rows"], np.where(rows_ok, w, 0.0), minlength=self.n)
