@@ -6,7 +6,7 @@ predictor (t = 0.5 s) and reports, for the coupled MUMPS LU and for the block fa
 the default stack (ϑ LU, u LDLᵀ, block Gauss-Seidel under GMRES): factor entries,
 factorisation time, time per preconditioner application and GMRES iterations to
 relative 1e-6.  Both stacks are the project's own (``NewtonSolver`` with
-``skin_fenicsx.linsolve``), so the figures are those of the solver the runs use.
+``skin_fenicsx.solve.linsolve``), so the figures are those of the solver the runs use.
 Writes docs/performance_linear.md.  Usage:
 
     mpirun -n 2 .venv/bin/python scripts/bench_linear.py [--config configs/full.yaml]
@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def measure(problem, spec, reps=3):
     """Assembly, factorisation and solve figures of stack ``spec`` on the first system."""
-    from skin_fenicsx.solver import NewtonSolver
+    from skin_fenicsx.solve.newton import NewtonSolver
 
     newton = NewtonSolver(problem.residual, problem.jacobian, problem.w, problem.bcs,
                           problem.field_blocks(), spec)
@@ -73,7 +73,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
 
     from skin_fenicsx.config import load_config
-    from skin_fenicsx.scene import build_problem
+    from skin_fenicsx.app.scene import build_problem
 
     comm = MPI.COMM_WORLD
     cfg = load_config(a.config)

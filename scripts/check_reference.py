@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 from skin_fenicsx.evidence import convergence as cv  # noqa: E402
 from skin_fenicsx.evidence.accuracy_report import probe_errors  # noqa: E402
 from skin_fenicsx.evidence.report import table  # noqa: E402
-from skin_fenicsx.rundir import RunDirectory  # noqa: E402
+from skin_fenicsx.output.rundir import RunDirectory  # noqa: E402
 
 
 def main(argv=None) -> int:

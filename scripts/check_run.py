@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence.runs import check_run  # noqa: E402
-from skin_fenicsx.rundir import RunDirectory  # noqa: E402
+from skin_fenicsx.output.rundir import RunDirectory  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -12,7 +12,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from skin_fenicsx.config_doc import reference_markdown  # noqa: E402
+from skin_fenicsx.app.config_doc import reference_markdown  # noqa: E402
 
 TARGET = ROOT / "docs" / "config.md"
 

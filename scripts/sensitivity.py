@@ -30,7 +30,7 @@ from mpi4py import MPI  # noqa: E402
 
 from skin_fenicsx.config import config_from_dict, load_yaml  # noqa: E402
 from skin_fenicsx.evidence import sensitivity_report  # noqa: E402
-from skin_fenicsx.scene import run_scene  # noqa: E402
+from skin_fenicsx.app.scene import run_scene  # noqa: E402
 
 QUICK_PARAMETERS = ["dermis.E", "dermis.k0", "subcutaneous_fat.alpha", "surface.h",
                     "indenter.T_press", "indenter.depth"]

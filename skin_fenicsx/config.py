@@ -8,7 +8,7 @@ Each key is declared once, as a dataclass field made by :func:`param`: its defau
 unit, allowed values, check and meaning live in the field's metadata.  One generic
 reader walks those fields; defaults that depend on other keys are sentinels (``None``,
 ``"auto"``) resolved, with the checks between keys, by the rules in :data:`RULES`.
-``docs/config.md`` is generated from the same metadata (:mod:`skin_fenicsx.config_doc`).
+``docs/config.md`` is generated from the same metadata (:mod:`skin_fenicsx.app.config_doc`).
 
 Errors are :class:`ConfigError` with one message naming the file, the key path and the
 offending value.  Unknown keys are errors, with a close-match suggestion.

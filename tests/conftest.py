@@ -93,7 +93,7 @@ def run_with_problem(cfg, outdir, observers=(), holder=None, **kw):
     ``holder``: a dict that gets the problem under ``"problem"`` as soon as it is built,
     for ``observers`` that read it during the run.
     """
-    import skin_fenicsx.scene as scene
+    import skin_fenicsx.app.scene as scene
 
     held = holder if holder is not None else {}
     original = scene.build_problem

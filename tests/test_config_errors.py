@@ -10,7 +10,7 @@ import yaml
 from conftest import CONFIGS, ROOT
 from skin_fenicsx.config import (PAPER_CELLS, PAPER_LAYERS, Config, ConfigError, SolverSpec,
                                  config_from_dict, config_keys, key_kind, load_config)
-from skin_fenicsx.config_doc import reference_markdown
+from skin_fenicsx.app.config_doc import reference_markdown
 
 GOOD = (CONFIGS / "demo.yaml").read_text()
 

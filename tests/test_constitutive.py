@@ -7,7 +7,7 @@ from dolfinx import fem, mesh
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from skin_fenicsx import constitutive as cm
+from skin_fenicsx.model import constitutive as cm
 
 
 @pytest.fixture(scope="module")

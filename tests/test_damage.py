@@ -15,12 +15,12 @@ import yaml
 from mpi4py import MPI
 
 from conftest import CONFIGS, run_with_problem
-from skin_fenicsx import damage as D
+from skin_fenicsx.model import damage as D
 from skin_fenicsx.config import ConfigError, config_from_dict
-from skin_fenicsx.observers import Observer
-from skin_fenicsx.rundir import read_probe_file
-from skin_fenicsx.scene import build_problem, run_scene
-from skin_fenicsx.verification import deformed_heated_state, random_direction, taylor_test
+from skin_fenicsx.output.observers import Observer
+from skin_fenicsx.output.rundir import read_probe_file
+from skin_fenicsx.app.scene import build_problem, run_scene
+from skin_fenicsx.evidence.verification import deformed_heated_state, random_direction, taylor_test
 
 COMM = MPI.COMM_WORLD
 K = 273.15

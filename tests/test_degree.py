@@ -16,10 +16,10 @@ import pytest
 import yaml
 from mpi4py import MPI
 
-from skin_fenicsx import verification as VER
-from skin_fenicsx.analytic import check_pennes
+from skin_fenicsx.evidence import verification as VER
+from skin_fenicsx.evidence.analytic import check_pennes
 from skin_fenicsx.config import ConfigError, config_from_dict
-from skin_fenicsx.scene import run_scene
+from skin_fenicsx.app.scene import run_scene
 
 from conftest import CONFIGS
 from test_stability import small_scene

@@ -16,7 +16,7 @@ import pytest
 
 from conftest import ROOT
 from skin_fenicsx.evidence import bench, runs
-from skin_fenicsx.rundir import RunDirectory
+from skin_fenicsx.output.rundir import RunDirectory
 
 LABELS = ("stratum_corneum", "viable_epidermis", "dermis", "subcutaneous_fat")
 

@@ -8,7 +8,7 @@ import pytest
 from mpi4py import MPI
 
 from skin_fenicsx.evidence import burns
-from skin_fenicsx.scene import run_scene
+from skin_fenicsx.app.scene import run_scene
 
 
 def test_crossing_interpolates_log_omega_in_log_time():

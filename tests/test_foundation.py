@@ -12,9 +12,9 @@ from mpi4py import MPI
 
 from conftest import shortened
 from skin_fenicsx import compat
-from skin_fenicsx.geometry import FACETS, block_spec_from_config, create_geometry
-from skin_fenicsx.problem import SkinProblem
-from skin_fenicsx.rundir import RunDirectory
+from skin_fenicsx.model.geometry import FACETS, block_spec_from_config, create_geometry
+from skin_fenicsx.model.problem import SkinProblem
+from skin_fenicsx.output.rundir import RunDirectory
 
 
 def _integral(form, comm=MPI.COMM_WORLD):
@@ -81,7 +81,7 @@ def test_residual_vanishes_at_reference_state(demo_config):
 
 
 def test_demo_steps_give_finite_fields_and_probe_csv(demo_config, shared_tmp):
-    from skin_fenicsx.scene import run_scene
+    from skin_fenicsx.app.scene import run_scene
 
     cfg = shortened(demo_config, 1.5)
     out = shared_tmp / "run"

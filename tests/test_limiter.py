@@ -21,10 +21,10 @@ from dolfinx import fem
 import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
 
-from skin_fenicsx import limiter as L
+from skin_fenicsx.solve import limiter as L
 from skin_fenicsx.config import ConfigError, config_from_dict
 from skin_fenicsx.evidence import stability as ST
-from skin_fenicsx.scene import build_problem
+from skin_fenicsx.app.scene import build_problem
 
 COMM = MPI.COMM_WORLD
 

@@ -14,7 +14,7 @@ from dolfinx import fem, mesh
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from skin_fenicsx import constitutive as cm
+from skin_fenicsx.model import constitutive as cm
 from skin_fenicsx.config import ConfigError, config_from_dict
 from skin_fenicsx.evidence import stability as ST
 
@@ -173,7 +173,7 @@ def test_mixed_mms_rates(cell):
     previous level's, on 8³ hexahedra it converges (to 1e-12) to another discrete solution
     with six times the displacement error, which the study would report as a rate of −2.6.
     """
-    from skin_fenicsx import verification as VER
+    from skin_fenicsx.evidence import verification as VER
 
     rows = [VER.spatial_level(n, cell, quadrature_degree=4, volumetric="mixed",
                               guess="exact", comm=COMM) for n in (2, 4, 8)]

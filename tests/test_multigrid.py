@@ -1,4 +1,4 @@
-"""The lattice multigrid of the displacement block (skin_fenicsx.multigrid).
+"""The lattice multigrid of the displacement block (skin_fenicsx.solve.multigrid).
 
 The prolongation must reproduce every trilinear function exactly (it is the embedding of
 the coarse Q1 space), the coarse nodes must be the fine nodes on every other line, a mesh
@@ -13,7 +13,7 @@ import pytest
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from skin_fenicsx import multigrid
+from skin_fenicsx.solve import multigrid
 
 COMM = MPI.COMM_WORLD
 
@@ -128,8 +128,8 @@ def test_mg_stack_matches_mumps(lattice_scene, cells):
 
 
 def test_mg_stack_has_the_nested_levels(lattice_scene):
-    from skin_fenicsx.scene import build_problem
-    from skin_fenicsx.solver import NewtonSolver
+    from skin_fenicsx.app.scene import build_problem
+    from skin_fenicsx.solve.newton import NewtonSolver
 
     cfg = replace(lattice_scene, solver=replace(lattice_scene.solver, linear="fieldsplit",
                                                 blocks="mg"))

@@ -13,14 +13,14 @@ from mpi4py import MPI
 
 from conftest import CONFIGS, coarse, shortened
 from skin_fenicsx import compat, logs
-from skin_fenicsx.checkpoint import Checkpointer
+from skin_fenicsx.output.checkpoint import Checkpointer
 from skin_fenicsx.config import TimeSpec, load_config
-from skin_fenicsx.observers import Observer, ProgressLine, StepRecorder
-from skin_fenicsx.points import PointEvaluator
-from skin_fenicsx.rundir import RunDirectory, read_probe_file
-from skin_fenicsx.scene import build_problem, build_solvers, run_scene
-from skin_fenicsx.solver import NewtonResult
-from skin_fenicsx.stepping import ConvergenceFailure, TimeStepper
+from skin_fenicsx.output.observers import Observer, ProgressLine, StepRecorder
+from skin_fenicsx.output.points import PointEvaluator
+from skin_fenicsx.output.rundir import RunDirectory, read_probe_file
+from skin_fenicsx.app.scene import build_problem, build_solvers, run_scene
+from skin_fenicsx.solve.newton import NewtonResult
+from skin_fenicsx.solve.stepping import ConvergenceFailure, TimeStepper
 from test_stability import FakeNewton, FakeProblem
 
 COMM = MPI.COMM_WORLD
@@ -181,7 +181,7 @@ def test_quiet_keeps_warnings_and_drops_progress(capsys):
 
 def test_eta_is_wall_per_simulated_second_times_what_is_left(monkeypatch):
     clock = iter([0.0, 100.0, 110.0])  # __init__, start, eta
-    monkeypatch.setattr("skin_fenicsx.observers._time.perf_counter", lambda: next(clock))
+    monkeypatch.setattr("skin_fenicsx.output.observers._time.perf_counter", lambda: next(clock))
     p = ProgressLine(t_end=50.0)
     p.start(10.0, 20)  # resumed at t = 10 s; wall clock 100 s
     assert p.eta(15.0) == pytest.approx(10.0 / 5.0 * 35.0)  # 10 s of wall for 5 s

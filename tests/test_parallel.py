@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from skin_fenicsx.rundir import RunDirectory
+from skin_fenicsx.output.rundir import RunDirectory
 from test_restart import ENV, _scene
 
 MPIRUN = shutil.which("mpirun")

@@ -11,7 +11,7 @@ from scipy.spatial import cKDTree
 
 from conftest import CONFIGS, coarse
 from skin_fenicsx.config import ConfigError, config_from_dict, load_config
-from skin_fenicsx.geometry import FACETS, block_spec_from_config, create_geometry
+from skin_fenicsx.model.geometry import FACETS, block_spec_from_config, create_geometry
 
 COMM = MPI.COMM_WORLD
 

@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from conftest import coarse_scene_dict
-from skin_fenicsx.rundir import read_probe_file
+from skin_fenicsx.output.rundir import read_probe_file
 
 MPIRUN = shutil.which("mpirun")
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",

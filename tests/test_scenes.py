@@ -23,10 +23,10 @@ from petsc4py import PETSc
 from conftest import CONFIGS, ROOT, coarse
 from skin_fenicsx import compat
 from skin_fenicsx.config import KELVIN, load_config
-from skin_fenicsx.geometry import FACETS, block_spec_from_config, create_geometry
-from skin_fenicsx.problem import SkinProblem, indenter_depth, patch_temperature
-from skin_fenicsx.rundir import RunDirectory
-from skin_fenicsx.scene import build_problem, run_scene
+from skin_fenicsx.model.geometry import FACETS, block_spec_from_config, create_geometry
+from skin_fenicsx.model.problem import SkinProblem, indenter_depth, patch_temperature
+from skin_fenicsx.output.rundir import RunDirectory
+from skin_fenicsx.app.scene import build_problem, run_scene
 
 SCENES = ["full", "thermal_driven", "mechanical_driven", "rigid_conductor"]
 
@@ -294,7 +294,7 @@ def test_rigid_conductor_agrees_with_thermally_driven(shared_tmp):
 # --------------------------------------------------------- sections and plots
 @pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
 def test_section_sampler_is_exact_for_p1_and_cell_fields(cell_type):
-    from skin_fenicsx.sections import SectionSampler
+    from skin_fenicsx.output.sections import SectionSampler
 
     cfg = coarse(load_config(CONFIGS / "full.yaml"), cell_type=cell_type)
     geo = create_geometry(block_spec_from_config(cfg))
@@ -323,7 +323,7 @@ def test_section_sampler_is_exact_for_p1_and_cell_fields(cell_type):
 
 
 def test_plot_failure_does_not_lose_the_run(shared_tmp, monkeypatch, capsys):
-    import skin_fenicsx.plots as plots
+    import skin_fenicsx.output.plots as plots
 
     def broken(run_dir):
         raise RuntimeError("no display")

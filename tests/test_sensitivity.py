@@ -16,7 +16,7 @@ from mpi4py import MPI
 
 from conftest import CONFIGS, run_with_problem
 from skin_fenicsx.config import ConfigError, config_from_dict
-from skin_fenicsx.scene import run_scene
+from skin_fenicsx.app.scene import run_scene
 
 COMM = MPI.COMM_WORLD
 PARAMS = ["dermis.E", "dermis.k0", "surface.h"]
@@ -61,8 +61,8 @@ def _set(data, name, factor):
 
 def _run(data, out):
     """Run a scene; its probe temperatures and punch force at the end (full precision)."""
-    from skin_fenicsx.observers import probe_points
-    from skin_fenicsx.points import PointEvaluator
+    from skin_fenicsx.output.observers import probe_points
+    from skin_fenicsx.output.points import PointEvaluator
 
     cfg = config_from_dict(data)
     _, p = run_with_problem(cfg, out)
@@ -241,8 +241,8 @@ def _burn(params, k0=1.0, A=1.0, Ea=1.0):
 
 
 def _burn_outputs(data, out):
-    from skin_fenicsx.observers import probe_points
-    from skin_fenicsx.points import PointEvaluator
+    from skin_fenicsx.output.observers import probe_points
+    from skin_fenicsx.output.points import PointEvaluator
 
     cfg = config_from_dict(data)
     summary, p = run_with_problem(cfg, out)

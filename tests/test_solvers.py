@@ -15,10 +15,10 @@ from mpi4py import MPI
 
 from conftest import shortened
 from skin_fenicsx.config import ConfigError, config_from_dict
-from skin_fenicsx.scene import build_problem
-from skin_fenicsx.observers import StepRecorder
-from skin_fenicsx.solver import NewtonSolver
-from skin_fenicsx.stepping import TimeStepper
+from skin_fenicsx.app.scene import build_problem
+from skin_fenicsx.output.observers import StepRecorder
+from skin_fenicsx.solve.newton import NewtonSolver
+from skin_fenicsx.solve.stepping import TimeStepper
 
 REL_U = 1e-6  # max |u - u_mumps| / max |u_mumps|
 ABS_T = 1e-6  # K, max |ϑ - ϑ_mumps|

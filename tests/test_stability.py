@@ -34,18 +34,19 @@ import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
 
 from conftest import CONFIGS, ROOT
-from skin_fenicsx import analytic as A
-from skin_fenicsx import compat, stepping as stepping_mod
-from skin_fenicsx.checkpoint import StateKeys, load_checkpoint, save_checkpoint
+from skin_fenicsx.evidence import analytic as A
+from skin_fenicsx import compat
+from skin_fenicsx.solve import stepping as stepping_mod
+from skin_fenicsx.output.checkpoint import StateKeys, load_checkpoint, save_checkpoint
 from skin_fenicsx.config import ConfigError, TimeSpec, config_from_dict, load_config
 from skin_fenicsx.evidence import stability as ST
 from skin_fenicsx.evidence.stability_report import render
-from skin_fenicsx.scene import SceneFailed, build_problem, run_scene
-from skin_fenicsx.observers import StepRecorder
-from skin_fenicsx.solver import NewtonResult, NewtonSolver
-from skin_fenicsx.stepping import ConvergenceFailure, TimeStepper, min_jacobian
-from skin_fenicsx.verification import deformed_heated_state, random_direction, taylor_test
-from skin_fenicsx.weakform import vertex_measure
+from skin_fenicsx.app.scene import SceneFailed, build_problem, run_scene
+from skin_fenicsx.output.observers import StepRecorder
+from skin_fenicsx.solve.newton import NewtonResult, NewtonSolver
+from skin_fenicsx.solve.stepping import ConvergenceFailure, TimeStepper, min_jacobian
+from skin_fenicsx.evidence.verification import deformed_heated_state, random_direction, taylor_test
+from skin_fenicsx.model.weakform import vertex_measure
 
 COMM = MPI.COMM_WORLD
 
@@ -198,7 +199,7 @@ def test_domain_guard_halves_a_step_that_would_invert_cells():
     the current smallest J, and leaves a harmless step alone."""
     cfg = config_from_dict(small_scene())
     problem = build_problem(cfg, COMM)
-    from skin_fenicsx.solver import DomainGuard
+    from skin_fenicsx.solve.newton import DomainGuard
 
     guard = DomainGuard(problem.w, problem.det_F(), cfg.solver.quadrature_degree, 0.1)
     u_dofs = problem._maps["u"]

@@ -17,9 +17,9 @@ from mpi4py import MPI
 
 from conftest import CONFIGS, ROOT, coarse
 from skin_fenicsx.config import ConfigError, KELVIN, load_config
-from skin_fenicsx.overrides import load_config_with, override_slug
-from skin_fenicsx.rundir import RunDirectory, read_probe_file
-from skin_fenicsx.study import _latin_hypercube
+from skin_fenicsx.app.overrides import load_config_with, override_slug
+from skin_fenicsx.output.rundir import RunDirectory, read_probe_file
+from skin_fenicsx.app.study import _latin_hypercube
 
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
            OPENBLAS_NUM_THREADS="1")
@@ -205,7 +205,7 @@ def test_a_killed_sweep_resumes_with_the_remaining_points(tmp_path):
 def test_punch_force_balances_the_bottom_reaction(shared_tmp):
     """No body force and no z-reaction on the symmetry and lateral faces: the force on the
     punch equals the reaction of the fixed bottom, and it presses."""
-    from skin_fenicsx.scene import build_problem, build_solvers
+    from skin_fenicsx.app.scene import build_problem, build_solvers
     from dolfinx import fem
     import dolfinx.fem.petsc as fem_petsc
     from petsc4py import PETSc

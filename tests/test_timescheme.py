@@ -13,13 +13,14 @@ import pytest
 from mpi4py import MPI
 
 from conftest import CONFIGS, coarse
-from skin_fenicsx import verification as V
+from skin_fenicsx.evidence import verification as V
 from skin_fenicsx.config import load_config
-from skin_fenicsx.observers import Observer, StepRecorder
-from skin_fenicsx.rundir import RunDirectory
-from skin_fenicsx.scene import SceneInterrupted, build_problem, build_solvers, run_scene
-from skin_fenicsx.timescheme import (ErrorEstimator, bdf_coefficients, extrapolation_weights,
-                                     milne_factor)
+from skin_fenicsx.output.observers import Observer, StepRecorder
+from skin_fenicsx.output.rundir import RunDirectory
+from skin_fenicsx.app.scene import SceneInterrupted, build_problem, build_solvers, run_scene
+from skin_fenicsx.model.weakform import bdf_coefficients
+from skin_fenicsx.solve.timescheme import (ErrorEstimator, extrapolation_weights,
+                                           milne_factor)
 
 COMM = MPI.COMM_WORLD
 

@@ -15,7 +15,7 @@ from petsc4py import PETSc
 
 from conftest import ROOT
 from skin_fenicsx.evidence import ts_compare as tc
-from skin_fenicsx.observers import probe_labels
+from skin_fenicsx.output.observers import probe_labels
 
 PLAN = tc.Plan(mesh="tiny", t_press=1.0, t_end=2.0, tols=(), ts_methods=())
 
@@ -30,7 +30,7 @@ def reference():
 
 def test_ijacobian_is_the_derivative_of_ifunction():
     """J = ∂F/∂U + σ ∂F/∂U̇: against a difference quotient along U + εv, U̇ + σεv."""
-    from skin_fenicsx.scene import build_problem
+    from skin_fenicsx.app.scene import build_problem
 
     cfg = PLAN.config(tol_T=0.1)
     model = tc.ThermalTS(build_problem(cfg), cfg.solver)

@@ -8,7 +8,7 @@ that every check of its criterion function passes.
 import pytest
 from mpi4py import MPI
 
-from skin_fenicsx import verification as V
+from skin_fenicsx.evidence import verification as V
 from skin_fenicsx.evidence import verify as ev
 
 PLAN = ev.FULL

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..rundir import RunDirectory
+from ..output.rundir import RunDirectory
 from . import convergence as cv
 from .report import ROOT, fmt, revision, splice, stack_line, table
 

@@ -36,7 +36,7 @@ from pathlib import Path
 from types import SimpleNamespace
 
 from .. import logs
-from ..rundir import ProbeCurves, RunDirectory
+from ..output.rundir import ProbeCurves, RunDirectory
 from . import report
 from .report import ROOT, revision, stack_line, table
 
@@ -247,7 +247,7 @@ def case_tree(case: Case) -> dict:
 # ------------------------------------------------------------------------ the worker
 def _run(spec: dict, spec_file: Path, comm, recorder) -> tuple[str, dict]:
     """Run the scene of a case; (status, summary), also for a run that failed."""
-    import skin_fenicsx.scene as scene
+    import skin_fenicsx.app.scene as scene
     from skin_fenicsx.config import config_from_dict
 
     cfg = config_from_dict(spec["config"], source=str(spec_file))
@@ -275,7 +275,7 @@ def worker(spec_file: Path) -> int:
     """
     from mpi4py import MPI
 
-    from skin_fenicsx.observers import StepRecorder
+    from skin_fenicsx.output.observers import StepRecorder
 
     spec = json.loads(Path(spec_file).read_text())
     comm = MPI.COMM_WORLD

@@ -10,8 +10,8 @@ damage threshold by then (the integral is then complete).
 
 Ω is integrated for every model at once from the same temperature history: at the
 basal layer (first and second degree) and at the dermis-fat interface (third degree),
-both nodes of the mesh, by :func:`skin_fenicsx.damage.step_integral` over every accepted
-step, exactly as :class:`skin_fenicsx.injury.DamageOutput` does at every node.  The
+both nodes of the mesh, by :func:`skin_fenicsx.model.damage.step_integral` over every accepted
+step, exactly as :class:`skin_fenicsx.output.injury.DamageOutput` does at every node.  The
 threshold contact time of a level is found on a geometric grid of t_c by interpolating
 log Ω_final linearly in log t_c between the two grid points that bracket the level.
 """
@@ -29,11 +29,11 @@ import numpy as np
 from mpi4py import MPI
 
 from ..config import KELVIN, config_from_dict, load_yaml
-from ..damage import MODELS, model_from_config, rate, step_integral
-from ..injury import interface_depths
-from ..observers import Observer, RunStatistics
-from ..points import PointEvaluator
-from ..rundir import read_table
+from ..model.damage import MODELS, model_from_config, rate, step_integral
+from ..output.injury import interface_depths
+from ..output.observers import Observer, RunStatistics
+from ..output.points import PointEvaluator
+from ..output.rundir import read_table
 from .report import ROOT
 
 __all__ = ["Plan", "burn_config", "run_contact", "sweep", "thresholds", "crossing", "duration",
@@ -105,7 +105,7 @@ class _InterfaceDamage(Observer):
 
 def run_contact(T_C: float, t_c: float, plan: Plan, comm=MPI.COMM_SELF) -> dict:
     """One contact run (no files): Ω_final per model and judged point, and costs."""
-    from ..scene import build_problem, build_solvers
+    from ..app.scene import build_problem, build_solvers
 
     cfg = burn_config(T_C, t_c, plan)
     problem = build_problem(cfg, comm)
@@ -153,7 +153,7 @@ def depth_ladder(workdir, T_C: float = 70.0, t_c: float = 4.0, cooldown: float =
     (configs/contact_burn.yaml through run_scene)."""
     from pathlib import Path
 
-    from ..scene import run_scene
+    from ..app.scene import run_scene
 
     base = np.array([1, 2, 15, 5])
     cases = dict(space=[(base * 2 ** k, 1e-4) for k in range(3)],
@@ -193,7 +193,7 @@ def erfc_burn_check(workdir, comm=MPI.COMM_SELF) -> dict:
     from the run's probe and from the erfc temperature.  Returns {run_s, erfc_s, ...}."""
     from pathlib import Path
 
-    from ..scene import run_scene
+    from ..app.scene import run_scene
 
     dermis = dict(E=10.2, nu=0.48, rho=1116e-9, k0=0.445, c=3300e3, omega_b=0.0,
                   q_met=0.0, alpha=1e-4)
@@ -236,7 +236,7 @@ def _demo_damage_run(args) -> dict:
     import tempfile
     from pathlib import Path
 
-    from ..scene import run_scene
+    from ..app.scene import run_scene
 
     label, variant = args
     tree = copy.deepcopy(load_yaml(ROOT / "configs" / "demo.yaml"))

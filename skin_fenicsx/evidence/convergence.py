@@ -40,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import logs
-from ..rundir import ProbeCurves, RunDirectory
+from ..output.rundir import ProbeCurves, RunDirectory
 from .bench import LAYERS, MESHES, mpi_env
 from .report import ROOT
 

@@ -17,7 +17,7 @@ and then:
   does not depend on what else the process holds.
 
 Both use the solver's own MUMPS settings (``solver.mumps_ordering: auto``, the workspace
-headroom of :func:`skin_fenicsx.linsolve.mumps_headroom`; the analysis at the in-core
+headroom of :func:`skin_fenicsx.solve.linsolve.mumps_headroom`; the analysis at the in-core
 one).  ``scripts/direct_cost.py`` is the command line; it writes docs/direct_cost.md.
 """
 
@@ -78,7 +78,7 @@ def _count(value) -> float:
 
 def _load(config: str, sets):
     """A config (relative paths: to the repository) with ``--set`` changes."""
-    from ..overrides import load_config_with
+    from ..app.overrides import load_config_with
     from .report import ROOT
 
     path = Path(config)
@@ -92,7 +92,7 @@ def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
     from dolfinx import fem
     from dolfinx.fem import petsc as fem_petsc
 
-    from ..scene import build_problem
+    from ..app.scene import build_problem
 
     problem = build_problem(_load(config, sets), comm)
     A = fem_petsc.assemble_matrix(fem.form(problem.jacobian), bcs=problem.bcs)
@@ -102,9 +102,9 @@ def assemble_jacobian(config: str, sets=(), comm=MPI.COMM_WORLD):
 
 def _factor_ksp(A, spec, ooc: bool, cap_mb: int = 0):
     """A preonly-LU KSP on ``A`` with the coupled stack's own MUMPS options
-    (:func:`skin_fenicsx.linsolve.mumps_options`), in core or out of core, and MUMPS's
+    (:func:`skin_fenicsx.solve.linsolve.mumps_options`), in core or out of core, and MUMPS's
     working memory capped at ``cap_mb`` MB per process if given; (ksp, factor matrix)."""
-    from ..linsolve import mumps_options
+    from ..solve.linsolve import mumps_options
 
     opts = PETSc.Options()
     prefix = f"direct_cost{next(_counter)}_"
@@ -212,8 +212,8 @@ def measure(case: DirectCase, comm=MPI.COMM_WORLD, log=print) -> dict:
 
 def first_steps(case: DirectCase, t_end: float, out, comm=MPI.COMM_WORLD) -> dict:
     """Run the scene of ``case`` with its factors out of core to ``t_end`` (s), through
-    :func:`skin_fenicsx.scene.run_scene` into ``out``; a JSON-ready record."""
-    from ..scene import run_scene
+    :func:`skin_fenicsx.app.scene.run_scene` into ``out``; a JSON-ready record."""
+    from ..app.scene import run_scene
 
     sets = (*case.sets, "solver.mumps_ooc=true", f"time.t_end={t_end:g}",
             f"output.fields_at=[{t_end:g}]")

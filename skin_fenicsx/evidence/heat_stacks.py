@@ -24,7 +24,7 @@ import math
 from pathlib import Path
 
 from ..config import HEAT_AMG_CROSSOVER_DOFS
-from ..rundir import RunDirectory
+from ..output.rundir import RunDirectory
 from . import convergence as cv
 from .report import revision, stack_line, table
 from .scaling import crossover

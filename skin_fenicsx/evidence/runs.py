@@ -1,7 +1,7 @@
 """Checks of finished run directories: completeness (CI) and agreement of two runs.
 
 ``scripts/check_run.py RUN`` and ``scripts/compare_runs.py A B`` are the command lines;
-both read the runs through :class:`~skin_fenicsx.rundir.RunDirectory` only.
+both read the runs through :class:`~skin_fenicsx.output.rundir.RunDirectory` only.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ..rundir import ProbeCurves, RunDirectory
+from ..output.rundir import ProbeCurves, RunDirectory
 
 __all__ = ["REQUIRED", "check_run", "probe_problems", "compare_runs", "compare_probes",
            "compare_snapshots", "same_grid"]

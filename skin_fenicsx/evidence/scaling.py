@@ -8,7 +8,7 @@ demo mesh) at ``mesh.refine`` level k, run over its first ``T_END`` seconds in s
 * ``fs-direct``, the default below the crossover: ϑ-then-u block Gauss-Seidel under GMRES,
   MUMPS factors of both blocks, kept by the cost rule;
 * ``fs-mg``: the same block Gauss-Seidel with BoomerAMG on ϑ and geometric multigrid on u
-  (:mod:`skin_fenicsx.multigrid`), also kept by the cost rule.
+  (:mod:`skin_fenicsx.solve.multigrid`), also kept by the cost rule.
 
 The report gives, per case, wall time per step and its parts (assembly, preconditioner
 set-up, the rest of the solve), Newton and linear iterations, the peak memory per rank;

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..logs import get_logger
-from ..rundir import RunDirectory
+from ..output.rundir import RunDirectory
 from . import report
 from .report import ROOT, fmt, revision
 
@@ -167,7 +167,7 @@ def run_models(models, mesh_from, out: Path, t_end: float | None = None,
     dict
         {key: summary}.
     """
-    from ..scene import run_scene
+    from ..app.scene import run_scene
 
     for m in models:
         cfg = scene_config(configs / m.config, mesh_from, m.physics, t_end=0.5)
@@ -298,7 +298,7 @@ def draw_figures(models, out: Path, fig_dir: Path, t: float) -> None:
     t
         The snapshot time of the section figures (s).
     """
-    from ..plots import plot_probe_comparison
+    from ..output.plots import plot_probe_comparison
 
     fig_dir.mkdir(parents=True, exist_ok=True)
     labels = {m.key: m.label for m in models}

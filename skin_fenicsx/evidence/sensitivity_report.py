@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..rundir import read_table
+from ..output.rundir import read_table
 from .report import ROOT, revision, splice, stack_line, table
 
 __all__ = ["read_run", "render", "write_report", "BEGIN", "END"]

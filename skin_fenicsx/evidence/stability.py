@@ -40,12 +40,12 @@ from petsc4py import PETSc
 from .. import compat
 from ..config import KELVIN, config_from_dict
 from ..logs import get_logger
-from ..observers import Observer, RunStatistics, probe_labels, probe_points
-from ..points import PointEvaluator
-from ..scene import build_problem, build_solvers
-from ..solver import NewtonSolver
-from ..stepping import ConvergenceFailure, TimeStepper
-from ..verification import dirichlet_reaction
+from ..output.observers import Observer, RunStatistics, probe_labels, probe_points
+from ..output.points import PointEvaluator
+from ..app.scene import build_problem, build_solvers
+from ..solve.newton import NewtonSolver
+from ..solve.stepping import ConvergenceFailure, TimeStepper
+from .verification import dirichlet_reaction
 from .report import ROOT, revision
 
 __all__ = ["Case", "CASES", "Plan", "FULL", "QUICK", "SECTIONS", "base_scene", "with_sections",
@@ -600,7 +600,7 @@ class Monitor(Observer):
     Parameters
     ----------
     problem
-        A :class:`skin_fenicsx.problem.SkinProblem`.
+        A :class:`skin_fenicsx.model.problem.SkinProblem`.
     cfg
         Its config.
     """

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from ..config import KELVIN, PAPER_LAYERS
-from ..output import atomic_write_text
+from ..output.writers import atomic_write_text
 from .report import table
 from .stability import (CASES, LOCK_NU, LOCK_TARGET, check_runs, coupling_number,
                         reference_spread)
@@ -238,7 +238,7 @@ def findings(results: dict) -> list[str]:
 
 # ----------------------------------------------------------------- stepper
 _STEPPER = (
-    "`skin_fenicsx.stepping.TimeStepper` runs backward Euler with steps of at most "
+    "`skin_fenicsx.solve.stepping.TimeStepper` runs backward Euler with steps of at most "
     "`time.dt_max` that land on the stage breakpoints. A step is rejected, the state "
     "restored to the last accepted one and Δt halved when Newton fails (any negative SNES "
     "reason: maximum iterations, line-search failure, a NaN or Inf residual — e.g. ln J of "

@@ -6,7 +6,7 @@ perfusion, metabolism and Newton cooling, no mechanics) on the coarse mesh of
 T_release at t_press = 25 s.
 
 PETSc TS gets the problem as the implicit DAE F(t, U, U̇) = 0, built from the problem's
-own residual (:func:`skin_fenicsx.weakform.coupled_residual` with the BDF2 rate
+own residual (:func:`skin_fenicsx.model.weakform.coupled_residual` with the BDF2 rate
 ẏ ≈ a0 (y − y_n) − a2 (y_n − y_{n−1})).  With a2 = 0, a0 = 1 and the "previous state"
 set to w_n = U − U̇, that rate is exactly U̇, and nothing else of the thermal-only residual
 reads w_n (the thermoelastic term, the only other user of the history, needs mechanics).
@@ -14,7 +14,7 @@ The Jacobian assembled with a0 = σ (TS's shift) is ∂F/∂U + σ ∂F/∂U̇. 
 are algebraic rows U_b − g = 0 with an identity Jacobian row; their absolute tolerance is
 1e30, so they never enter the error norm.  The error norm is the maximum over the dofs
 (``-ts_adapt_wnormtype infinity``) with atol = tol_T (K) and rtol = 0: the same measure as
-our stepper's (:class:`skin_fenicsx.timescheme.ErrorEstimator`).  TS is restarted at the
+our stepper's (:class:`skin_fenicsx.solve.timescheme.ErrorEstimator`).  TS is restarted at the
 breakpoint (a new TS from the state at t_press with the new boundary value), so no
 multistep history spans the jump.  The state just after a jump is the limit of a backward
 Euler step of vanishing size (:meth:`ThermalTS.initial_state`): with the consistent
@@ -45,8 +45,8 @@ from petsc4py import PETSc
 
 from .. import compat
 from ..config import config_from_dict, load_yaml
-from ..observers import Observer, RunStatistics, probe_labels, probe_points
-from ..points import PointEvaluator
+from ..output.observers import Observer, RunStatistics, probe_labels, probe_points
+from ..output.points import PointEvaluator
 from . import report
 from .report import ROOT, fmt, table
 
@@ -134,14 +134,14 @@ class ProbeRecorder(Observer):
 
 
 def run_stepper(cfg, method: str, comm=MPI.COMM_WORLD, restart: bool = False) -> RunResult:
-    """Our :class:`~skin_fenicsx.stepping.TimeStepper` on ``cfg`` (no files written).
+    """Our :class:`~skin_fenicsx.solve.stepping.TimeStepper` on ``cfg`` (no files written).
 
     ``restart``: two runs, to t_press and from there with a new stepper, whose BDF2
     history starts afresh at the jump (as TS's does here)."""
     from dataclasses import replace
 
-    from ..scene import build_problem, build_solvers
-    from ..stepping import TimeStepper
+    from ..app.scene import build_problem, build_solvers
+    from ..solve.stepping import TimeStepper
 
     problem = build_problem(cfg, comm)
     newton, stepper = build_solvers(problem, cfg, comm)
@@ -173,7 +173,7 @@ class ThermalTS:
     Parameters
     ----------
     problem
-        A :class:`~skin_fenicsx.problem.SkinProblem` of a thermal-only BDF2 scene.
+        A :class:`~skin_fenicsx.model.problem.SkinProblem` of a thermal-only BDF2 scene.
     settings
         The ``solver`` section (Newton tolerances).
     """
@@ -333,7 +333,7 @@ def _stage(model, ts_type, extra, tol, t0, t1, T_patch, cfg, out, samples, prefi
 def run_ts(cfg, method: str, tol: float, comm=MPI.COMM_WORLD) -> RunResult:
     """PETSc TS (:data:`TS_METHODS` ``method``) on ``cfg`` at atol ``tol`` K, rtol 0,
     restarted at t_press."""
-    from ..scene import build_problem
+    from ..app.scene import build_problem
 
     ts_type, extra = TS_METHODS[method]
     problem = build_problem(cfg, comm)
@@ -446,7 +446,7 @@ def compare(plan: Plan, comm=MPI.COMM_WORLD, log=print) -> dict:
 
 
 def ref_dofs(cfg, comm) -> int:
-    from ..scene import build_problem
+    from ..app.scene import build_problem
 
     return build_problem(cfg, comm).num_dofs()
 

@@ -5,7 +5,7 @@ the first step) is extracted from the coupled Jacobian and solved by CG to a rel
 residual of 1e-8 with each candidate of :data:`CANDIDATES`: algebraic multigrid (GAMG
 with the rigid-body modes, hypre BoomerAMG with nodal coarsening), geometric multigrid
 over the nested lattice levels with point smoothers, and the same with the column
-smoother of :mod:`skin_fenicsx.multigrid`; MUMPS Cholesky is the reference.
+smoother of :mod:`skin_fenicsx.solve.multigrid`; MUMPS Cholesky is the reference.
 ``scripts/ublock_candidates.py`` runs it under mpirun and writes
 docs/ublock_candidates.md.
 """
@@ -50,9 +50,9 @@ CANDIDATES = {
 
 def u_block(cfg, comm):
     """(A_uu, b_u, problem data) of the first Newton system of ``cfg``."""
-    from ..linsolve import _u_dof_coordinates, field_index_sets, rigid_body_modes
-    from ..scene import build_problem
-    from ..solver import NewtonSolver
+    from ..solve.linsolve import _u_dof_coordinates, field_index_sets, rigid_body_modes
+    from ..app.scene import build_problem
+    from ..solve.newton import NewtonSolver
 
     problem = build_problem(cfg, comm)
     dt = cfg.time.dt_max
@@ -77,7 +77,7 @@ def u_block(cfg, comm):
 
 def run_candidate(name: str, A, b, data, comm, max_it: int = 300) -> dict:
     """CG with candidate ``name`` on A x = b: iterations, set-up and solve time, residual."""
-    from ..multigrid import LatticeMG, configure_options
+    from ..solve.multigrid import LatticeMG, configure_options
 
     _, options, geometric, columns = CANDIDATES[name]
     prefix = f"ublock_{name.replace('-', '_')}_"

@@ -9,7 +9,7 @@ Every pass criterion is written once, in a ``*_checks`` function that turns meas
 numbers into :class:`Check` records against the thresholds of this module.
 ``tests/test_verification.py`` and ``tests/test_analytic.py`` assert on those records,
 :func:`write_report` tabulates them in ``docs/verification.md`` (``scripts/verify.py``).
-The engines are :mod:`skin_fenicsx.verification` and :mod:`skin_fenicsx.analytic`.
+The engines are :mod:`skin_fenicsx.evidence.verification` and :mod:`skin_fenicsx.evidence.analytic`.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from .. import analytic as A
-from .. import verification as V
+from . import analytic as A
+from . import verification as V
 from ..config import load_config
 from ..logs import get_logger
 from .report import ROOT, fmt, revision, stack_line, table
@@ -160,7 +160,7 @@ def mms_space_checks(cell: str, rows: list[dict]) -> list[Check]:
     cell
         ``hexahedron`` or ``tetrahedron`` (a label).
     rows
-        :func:`skin_fenicsx.verification.spatial_study` rows, coarse to fine (≥ 3).
+        :func:`skin_fenicsx.evidence.verification.spatial_study` rows, coarse to fine (≥ 3).
 
     Returns
     -------
@@ -183,7 +183,7 @@ def mms_time_checks(rows: list[dict]) -> list[Check]:
     Parameters
     ----------
     rows
-        :func:`skin_fenicsx.verification.temporal_study` rows, coarse to fine (≥ 3).
+        :func:`skin_fenicsx.evidence.verification.temporal_study` rows, coarse to fine (≥ 3).
 
     Returns
     -------
@@ -235,7 +235,7 @@ def patch_checks(cell: str, errors: dict) -> list[Check]:
 
 # ---------------------------------------------------------- 2. tangent, Newton
 def tangent() -> dict:
-    """:func:`skin_fenicsx.verification.tangent_check` on ``taylor.yaml``.
+    """:func:`skin_fenicsx.evidence.verification.tangent_check` on ``taylor.yaml``.
 
     Returns
     -------
@@ -310,7 +310,7 @@ def free_expansion_via_cli(outdir: Path, comm=None) -> dict:
     Returns
     -------
     dict
-        :func:`skin_fenicsx.analytic.check_free_expansion`.
+        :func:`skin_fenicsx.evidence.analytic.check_free_expansion`.
     """
     cmd = [sys.executable, "-m", "skin_fenicsx", "run", str(VCONF / "free_expansion.yaml"),
            "--output", str(outdir), "--overwrite", "--quiet"]
@@ -327,7 +327,7 @@ def free_expansion_checks(a: dict, cfg=None) -> list[Check]:
     Parameters
     ----------
     a
-        :func:`skin_fenicsx.analytic.check_free_expansion`.
+        :func:`skin_fenicsx.evidence.analytic.check_free_expansion`.
     cfg
         Its config (default ``free_expansion.yaml``).
 
@@ -352,7 +352,8 @@ def free_expansion_checks(a: dict, cfg=None) -> list[Check]:
 
 
 def compression(name: str, outdir: Path) -> dict:
-    """:func:`skin_fenicsx.analytic.check_compression` of ``<name>.yaml`` into ``outdir``."""
+    """:func:`~skin_fenicsx.evidence.analytic.check_compression` of ``<name>.yaml`` into
+    ``outdir``."""
     return A.check_compression(config(name), outdir)
 
 
@@ -429,7 +430,7 @@ def _pennes_ode_residual(cfg, th) -> float:
 
 
 def pennes(outdir: Path, factors) -> dict:
-    """:func:`skin_fenicsx.analytic.check_pennes` of ``pennes_steady.yaml``."""
+    """:func:`skin_fenicsx.evidence.analytic.check_pennes` of ``pennes_steady.yaml``."""
     return A.check_pennes(config("pennes_steady"), outdir, factors=tuple(factors))
 
 
@@ -456,7 +457,7 @@ def pennes_checks(c: dict) -> list[Check]:
 
 
 def erfc(outdir: Path, levels) -> dict:
-    """:func:`skin_fenicsx.analytic.check_erfc` of ``erfc_transient.yaml``."""
+    """:func:`skin_fenicsx.evidence.analytic.check_erfc` of ``erfc_transient.yaml``."""
     return A.check_erfc(config("erfc_transient"), outdir, levels=tuple(levels))
 
 
@@ -492,7 +493,7 @@ def erfc_checks(d: dict, cfg=None) -> list[Check]:
 
 # -------------------------------------------------------------------- 4. energy
 def energy() -> dict:
-    """:func:`skin_fenicsx.verification.energy_balance` of ``energy_rigid.yaml``."""
+    """:func:`skin_fenicsx.evidence.verification.energy_balance` of ``energy_rigid.yaml``."""
     return V.energy_balance(config("energy_rigid"))
 
 
@@ -1243,9 +1244,9 @@ round-off.
 ## 3. Analytic solutions through configs and the run path
 
 Configs in `configs/verification/`; closed forms in `skin_fenicsx/analytic.py` (NumPy/SciPy
-only).  Each run goes through `skin_fenicsx.scene.run_scene` (3a through the `skin-fenicsx
+only).  Each run goes through `skin_fenicsx.app.scene.run_scene` (3a through the `skin-fenicsx
 run` command), and the values compared are read back from the run directory
-(`skin_fenicsx.rundir.RunDirectory`: `summary.json`, `probes.csv`); 3b also solves the same
+(`skin_fenicsx.output.rundir.RunDirectory`: `summary.json`, `probes.csv`); 3b also solves the same
 config with `build_problem` + `TimeStepper` to compare every component of P in every cell
 and the reaction force on the top face (sum of the u_z residual rows there); 3c also checks
 that the closed form solves its ODE with its interface and boundary conditions.

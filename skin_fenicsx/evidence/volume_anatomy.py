@@ -21,9 +21,9 @@ from dolfinx import fem
 from mpi4py import MPI
 
 from .. import compat
-from ..constitutive import thermal_volume_change
-from ..observers import Observer
-from ..points import PointEvaluator
+from ..model.constitutive import thermal_volume_change
+from ..output.observers import Observer
+from ..output.points import PointEvaluator
 
 __all__ = ["VolumeSpread", "run_anatomy", "CASES"]
 
@@ -43,7 +43,7 @@ class VolumeSpread(Observer):
     Parameters
     ----------
     problem
-        A :class:`skin_fenicsx.problem.SkinProblem` with mechanics.
+        A :class:`skin_fenicsx.model.problem.SkinProblem` with mechanics.
     degree
         Quadrature degree of the points (the forms' degree).
     """

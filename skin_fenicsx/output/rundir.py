@@ -1,6 +1,6 @@
 """The one reader of a run directory: probe curves, summary, sections.
 
-A run directory is what :func:`skin_fenicsx.scene.run_scene` writes (see README.md):
+A run directory is what :func:`skin_fenicsx.app.scene.run_scene` writes (see README.md):
 ``probes.csv`` (t in s, then ϑ − ϑ_core in K per probe, header ``t_s,dT_<label>_K,...``),
 ``summary.json`` and ``section_t<t>.npz``.  Plots, evidence reports, scripts and tests
 read results through :class:`RunDirectory` only; nothing here imports dolfinx or MPI.

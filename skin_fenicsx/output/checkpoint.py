@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from . import compat
+from .. import compat
 from .observers import Observer
-from .output import atomic_write_text
+from .writers import atomic_write_text
 
 __all__ = ["StateKeys", "save_checkpoint", "load_checkpoint", "CheckpointError",
            "Checkpointer"]

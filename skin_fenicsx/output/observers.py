@@ -1,6 +1,6 @@
 """The protocol of the objects the time loop calls, and the scene's own observers.
 
-:class:`~skin_fenicsx.stepping.TimeStepper` calls every observer of a run, in order:
+:class:`~skin_fenicsx.solve.stepping.TimeStepper` calls every observer of a run, in order:
 
 * ``start(t, step)`` once, before the first step (``step`` > 0 on a resumed run);
 * ``after_solve(result)`` after each Newton solve of a step attempt, before the step is
@@ -13,7 +13,7 @@
 An observer with a ``key`` carries state: ``state()`` returns a JSON-serialisable dict
 that the checkpoint stores under that key, ``load_state(dict)`` restores it on resume.
 New outputs and integrated quantities are further observers: the time loop and
-:func:`skin_fenicsx.scene.run_scene` do not change for them.
+:func:`skin_fenicsx.app.scene.run_scene` do not change for them.
 """
 
 from __future__ import annotations
@@ -22,9 +22,9 @@ import time as _time
 
 import numpy as np
 
-from .config import Config
-from .logs import get_logger
-from .output import FieldWriter, ProbeTable, write_csv
+from ..config import Config
+from ..logs import get_logger
+from .writers import FieldWriter, ProbeTable, write_csv
 from .points import PointEvaluator
 from .sections import SectionSampler
 

@@ -36,7 +36,7 @@ the Jacobian (dolfinx zeroes them) and the correction is lifted like the Galerki
 rows.  ``low_order`` is the scheme with α = 0: linear, and with the exact Jacobian.
 
 Nothing here reads a config; :class:`HeatLimiter` is built by the problem and driven
-by :class:`skin_fenicsx.solver.NewtonSolver`.
+by :class:`skin_fenicsx.solve.newton.NewtonSolver`.
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ class _Version(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, help="print the versions and exit")
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from . import __version__, compat
+        from .. import __version__, compat
 
         stack = ", ".join(f"{k} {v}" for k, v in compat.versions().items())
         print(f"skin-fenicsx {__version__} ({stack})")
@@ -86,7 +86,7 @@ def _plot(run_dir: Path) -> int:
         print(f"skin-fenicsx: error: {run_dir} is not a run directory (no summary.json "
               f"or probes.csv)", file=sys.stderr)
         return 2
-    from .plots import plot_run
+    from ..output.plots import plot_run
 
     files = plot_run(run_dir)
     for f in files:
@@ -97,7 +97,7 @@ def _plot(run_dir: Path) -> int:
 
 
 def _validate(args, cfg) -> int:
-    from .config import known_risks
+    from ..config import known_risks
     from .overrides import parse_override, resolved_value
 
     print(f"{args.config}: valid scene '{cfg.name}' ({len(cfg.layers)} layers, "
@@ -113,7 +113,7 @@ def _validate(args, cfg) -> int:
 def _mesh(args, cfg) -> int:
     from mpi4py import MPI
 
-    from .geometry import block_spec_from_config, create_geometry
+    from ..model.geometry import block_spec_from_config, create_geometry
 
     out = args.output or Path("meshes") / f"{cfg.name}.msh"
     geo = create_geometry(block_spec_from_config(cfg), MPI.COMM_WORLD, write_to=out)
@@ -123,8 +123,8 @@ def _mesh(args, cfg) -> int:
 
 
 def _run(args, cfg) -> int:
-    from .checkpoint import CheckpointError
-    from .output import OutputExists
+    from ..output.checkpoint import CheckpointError
+    from ..output.writers import OutputExists
     from .scene import SceneFailed, SceneInterrupted, run_scene
 
     if args.resume is not None and args.output is not None and args.output != args.resume:
@@ -146,8 +146,8 @@ _COMMANDS = {"validate": _validate, "mesh": _mesh, "run": _run}
 
 
 def _sweep(args) -> int:
-    from .config import ConfigError
-    from .logs import configure
+    from ..config import ConfigError
+    from ..logs import configure
     from .study import load_study, run_study
 
     if any(v in os.environ for v in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE")):
@@ -184,7 +184,7 @@ def main(argv=None) -> int:
         return _plot(args.run_dir)
     if args.command == "sweep":
         return _sweep(args)
-    from .config import ConfigError
+    from ..config import ConfigError
     from .overrides import load_config_with
 
     try:

@@ -2,9 +2,9 @@
 
 :class:`DamageOutput` is an observer of the time loop (scenes with ``damage.model``).
 After every accepted step it adds the step's damage to Ω at every ϑ node
-(:func:`skin_fenicsx.damage.step_integral`, exact for ϑ linear over the step from the
+(:func:`skin_fenicsx.model.damage.step_integral`, exact for ϑ linear over the step from the
 last accepted state to the new one), so a rejected or failed attempt never touches Ω;
-a checkpoint stores Ω (the ``damage`` field of :class:`~skin_fenicsx.checkpoint.
+a checkpoint stores Ω (the ``damage`` field of :class:`~skin_fenicsx.output.checkpoint.
 Checkpointer`) and the observer's rows, so ``--resume`` continues the integral.
 
 Its outputs:
@@ -35,11 +35,11 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from . import compat
-from .config import Config
-from .damage import step_integral
+from .. import compat
+from ..config import Config
+from ..model.damage import step_integral
 from .observers import Observer
-from .output import write_csv
+from .writers import write_csv
 from .points import PointEvaluator
 
 __all__ = ["DamageOutput", "interface_depths", "contour_depth", "contour_depth_derivative",
@@ -117,8 +117,8 @@ def axis_points(mesh) -> np.ndarray:
 class DamageOutput(Observer):
     """Integrates Ω after every accepted step; writes ``damage.csv`` and the summary record.
 
-    It must come before :class:`~skin_fenicsx.observers.ProbeOutput` and
-    :class:`~skin_fenicsx.observers.FieldOutput` in the observer list, which read Ω.
+    It must come before :class:`~skin_fenicsx.output.observers.ProbeOutput` and
+    :class:`~skin_fenicsx.output.observers.FieldOutput` in the observer list, which read Ω.
     """
 
     key = "damage"

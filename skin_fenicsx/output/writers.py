@@ -18,8 +18,8 @@ import ufl
 from dolfinx import fem, io
 from mpi4py import MPI
 
-from . import compat
-from .config import KELVIN
+from .. import compat
+from ..config import KELVIN
 
 __all__ = ["atomic_write_text", "prepare_run_directory", "OutputExists",
            "FieldWriter", "ProbeTable", "write_json", "write_csv", "log10_omega",

@@ -18,13 +18,12 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat
-from .config import Config, Indenter
+from .. import compat
+from ..config import Config, Indenter
 from .damage import model_from_config, perfusion_factor, ufl_rate
 from .geometry import FACETS, Geometry
-from .timescheme import bdf_coefficients
-from .weakform import (BDF2Rate, FBarFields, Material, MixedFields, coupled_residual,
-                       vertex_measure)
+from .weakform import (BDF2Rate, FBarFields, Material, MixedFields, bdf_coefficients,
+                       coupled_residual, vertex_measure)
 
 __all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
 
@@ -146,7 +145,7 @@ class SkinProblem:
                         theta_art=const(cfg.blood.T_art), theta0=const(cfg.T_core))
 
     def damage_models(self) -> list:
-        """The damage model of each layer (:mod:`skin_fenicsx.damage`), top first."""
+        """The damage model of each layer (:mod:`skin_fenicsx.model.damage`), top first."""
         d = self.cfg.damage
         return [model_from_config(d.model, d.threshold, layer.damage_A, layer.damage_Ea)
                 for layer in self.cfg.layers]
@@ -440,7 +439,7 @@ class SkinProblem:
         return out
 
     def limiter_dofs(self):
-        """What :class:`skin_fenicsx.limiter.HeatLimiter` needs (owned ϑ dofs, the first
+        """What :class:`skin_fenicsx.solve.limiter.HeatLimiter` needs (owned ϑ dofs, the first
         global row of W, every Dirichlet dof, the mode), or None unless
         ``physics.heat_limiter``."""
         if self.cfg.physics.heat_limiter == "none":

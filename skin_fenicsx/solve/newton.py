@@ -1,7 +1,7 @@
 """The nonlinear solver: PETSc SNES with per-field convergence tests.
 
 Nothing here reads YAML or writes files.  Every Newton solve checks its converged
-reason; the time loop that calls it is :mod:`skin_fenicsx.stepping`.
+reason; the time loop that calls it is :mod:`skin_fenicsx.solve.stepping`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat, linsolve
+from .. import compat
+from . import linsolve
 from .limiter import HeatLimiter
 from .stepping import point_minimum
 
@@ -111,7 +112,7 @@ class NewtonSolver:
     A field also counts as converged when its Newton update is at round-off relative to
     its state (:meth:`_stationary`): its residual then cannot fall any further.
 
-    The linear stack comes from :mod:`skin_fenicsx.linsolve` (``settings.linear``).  With
+    The linear stack comes from :mod:`skin_fenicsx.solve.linsolve` (``settings.linear``).  With
     ``settings.reuse`` the preconditioner (LU factors or the AMG set-up) is kept across
     Newton iterations and time steps while the Jacobian itself is assembled afresh
     every iteration, so Newton keeps its convergence; it is rebuilt at the next Jacobian

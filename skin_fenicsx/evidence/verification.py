@@ -3,7 +3,7 @@
 Manufactured solutions (MMS) for the fully coupled problem are written once, in UFL, as
 functions of the reference coordinates X and a time constant.  The body force, the heat
 supply, the traction and the surface flux data are derived from those same expressions
-with the constitutive functions of :mod:`skin_fenicsx.constitutive` (UFL ``diff``,
+with the constitutive functions of :mod:`skin_fenicsx.model.constitutive` (UFL ``diff``,
 ``grad``, ``div``), so the solver and the data share one definition of the model.
 
 Two families of exact solutions are used:
@@ -35,13 +35,13 @@ import dolfinx.fem.petsc as fem_petsc
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat
-from . import constitutive as cm
-from .config import SolverSpec
-from .observers import Observer
-from .solver import NewtonSolver
-from .timescheme import bdf_coefficients
-from .weakform import BDF2Rate, Material, MixedFields, Switches, coupled_residual
+from .. import compat
+from ..model import constitutive as cm
+from ..config import SolverSpec
+from ..output.observers import Observer
+from ..solve.newton import NewtonSolver
+from ..model.weakform import (BDF2Rate, Material, MixedFields, Switches, bdf_coefficients,
+                              coupled_residual)
 
 __all__ = ["MMSParameters", "MMS_PARAMETERS", "MMS_SOLVER", "smooth_solution",
            "affine_solution", "manufactured_data", "ManufacturedProblem", "unit_cube",
@@ -668,7 +668,7 @@ def tangent_check(cfg, comm=MPI.COMM_WORLD, eps=tuple(2.0 ** -k for k in range(7
     (1e-3 mm, 0.1 K) in u only, in ϑ only, and in both.
     Newton: the step from w_n to the scene's boundary data at t = 0.5 s.
     """
-    from .scene import build_problem  # the scene path: config -> geometry -> problem
+    from ..app.scene import build_problem  # the scene path: config -> geometry -> problem
 
     problem = build_problem(cfg, comm)
     deformed_heated_state(problem, problem.w, 1.0)
@@ -780,7 +780,7 @@ class EnergyLedger(Observer):
 def energy_balance(cfg, comm=MPI.COMM_WORLD) -> dict:
     """Heat balance of a rigid-conductor scene over its run, step by step.
 
-    The scene's own time loop (:func:`skin_fenicsx.scene.build_solvers`) runs the config
+    The scene's own time loop (:func:`skin_fenicsx.app.scene.build_solvers`) runs the config
     with an :class:`EnergyLedger`.  Backward Euler makes E_end − E_0 equal to the sum of
     the boundary and source heat up to the Newton tolerance.
 
@@ -798,7 +798,7 @@ def energy_balance(cfg, comm=MPI.COMM_WORLD) -> dict:
         ``cooling``, ``source`` (mJ), ``relative_error`` (|change − supplied| over the
         largest of them) and ``steps`` (per step: t, the parts, stored_change, E).
     """
-    from .scene import build_problem, build_solvers
+    from ..app.scene import build_problem, build_solvers
 
     if cfg.physics.mechanics:
         raise ValueError("energy_balance needs a rigid conductor (physics.mechanics: false)")

@@ -34,11 +34,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .config import ConfigError, load_yaml
-from .logs import get_logger
-from .output import atomic_write_text
+from ..config import ConfigError, load_yaml
+from ..logs import get_logger
+from ..output.writers import atomic_write_text
 from .overrides import load_config_with, override_slug
-from .rundir import RunDirectory
+from ..output.rundir import RunDirectory
 
 __all__ = ["Study", "Point", "load_study", "run_study", "study_rows", "write_study_table"]
 
@@ -354,7 +354,7 @@ def write_study_table(study: Study) -> Path:
 
 def _plot(study: Study) -> Path | None:
     """``study.png``: every numeric output against every varied key (completed points)."""
-    from .plots import plot_study
+    from ..output.plots import plot_study
 
     header, rows = study_rows(study)
     try:

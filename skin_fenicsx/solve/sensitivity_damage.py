@@ -1,8 +1,8 @@
 """Sensitivities of the damage Ω and of the burn depth (with ``damage.model`` and
-``sensitivity.parameters``), carried by :class:`skin_fenicsx.sensitivity.SensitivityOutput`.
+``sensitivity.parameters``), carried by :class:`skin_fenicsx.solve.sensitivity.SensitivityOutput`.
 
 Ω at a node grows by I(ϑ_a, ϑ_b; A, E_a) over each accepted step, ϑ linear from the
-last accepted state a to the new one b (:func:`skin_fenicsx.damage.step_integral`).
+last accepted state a to the new one b (:func:`skin_fenicsx.model.damage.step_integral`).
 Its sensitivity to a parameter p follows the same steps,
 
     p dΩ/dp += ∂I/∂ϑ_a · p s_ϑ,a + ∂I/∂ϑ_b · p s_ϑ,b (+ p ∂I/∂p for A and E_a),
@@ -13,7 +13,7 @@ their truncation error is below 1e-8 relative, far under that of the solution).
 ``damage.A`` and ``damage.Ea`` scale A and E_a of every range and layer together;
 A ∂I/∂A = I.  The burn depth of each level on the line A-B is the contour of the nodal
 Ω; its derivative is that of the interpolation that finds it
-(:func:`skin_fenicsx.injury.contour_depth_derivative`), with the depth's own change by
+(:func:`skin_fenicsx.output.injury.contour_depth_derivative`), with the depth's own change by
 the displacement sensitivity.
 """
 
@@ -24,9 +24,9 @@ from dataclasses import replace
 import numpy as np
 from dolfinx import fem
 
-from .damage import ArrheniusModel, step_integral
-from .injury import axis_points, contour_depth_derivative, node_groups
-from .points import PointEvaluator
+from ..model.damage import ArrheniusModel, step_integral
+from ..output.injury import axis_points, contour_depth_derivative, node_groups
+from ..output.points import PointEvaluator
 
 __all__ = ["DAMAGE_PARAMETERS", "OmegaSensitivity"]
 

@@ -4,9 +4,9 @@ The stepper restores the last good state and halves Δt after a failed Newton so
 NaN/Inf residual or an inverted element (J <= 0 at a quadrature point), and stops with
 :class:`ConvergenceFailure` naming time, step and reason when it cannot go on.  With a
 tolerance (``time.tol_T``, ``time.tol_u``) every step's local error is estimated
-(:mod:`skin_fenicsx.timescheme`): a step over the tolerance is rejected and retried
+(:mod:`skin_fenicsx.solve.timescheme`): a step over the tolerance is rejected and retried
 smaller, and the next step size follows the estimate.  Outputs,
-statistics, checkpoints and monitors are observers (:mod:`skin_fenicsx.observers`),
+statistics, checkpoints and monitors are observers (:mod:`skin_fenicsx.output.observers`),
 called at fixed points of every step.
 """
 
@@ -22,7 +22,7 @@ import ufl
 from dolfinx import fem
 from mpi4py import MPI
 
-from . import compat
+from .. import compat
 from .timescheme import ErrorEstimator, next_step
 
 __all__ = ["ConvergenceFailure", "StepRecord", "TimeStepper", "min_jacobian", "point_minimum"]
@@ -87,7 +87,7 @@ class TimeStepper:
     ----------
     problem
         Has ``set_time(t, dt)``, ``predict(dt, dt_prev)``, ``restore()``, ``commit()``
-        and ``displacement()`` (see :class:`skin_fenicsx.problem.SkinProblem`).
+        and ``displacement()`` (see :class:`skin_fenicsx.model.problem.SkinProblem`).
     newton
         Has ``solve() -> NewtonResult``.
     tspec
@@ -301,7 +301,7 @@ class TimeStepper:
         t0, dt0, step0
             Start time, first step size to try, number of steps already taken.
         observers
-            Objects with the hooks of :class:`skin_fenicsx.observers.Observer`.
+            Objects with the hooks of :class:`skin_fenicsx.output.observers.Observer`.
         should_stop
             Asked after every accepted step (collectively, on every rank).
 

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 from mpi4py import MPI
 
-from . import compat
+from .. import compat
 
 __all__ = ["PointEvaluator"]
 

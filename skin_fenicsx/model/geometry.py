@@ -29,7 +29,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from . import compat
+from .. import compat
 
 __all__ = ["FACETS", "LayerSpec", "BlockSpec", "Geometry", "build_block", "create_geometry",
            "block_spec_from_config"]

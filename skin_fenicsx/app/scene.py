@@ -12,18 +12,18 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from . import __version__, compat, logs
-from .checkpoint import Checkpointer, CheckpointError
-from .config import KELVIN, Config, known_risks
-from .geometry import block_spec_from_config, create_geometry
-from .observers import (FieldOutput, ProbeOutput, ProgressLine, RunStatistics, StepTable,
-                        probe_labels)
-from .injury import DamageOutput
-from .sensitivity import SensitivityOutput
-from .output import prepare_run_directory, write_json
-from .problem import SkinProblem
-from .solver import NewtonSolver
-from .stepping import ConvergenceFailure, TimeStepper
+from .. import __version__, compat, logs
+from ..output.checkpoint import Checkpointer, CheckpointError
+from ..config import KELVIN, Config, known_risks
+from ..model.geometry import block_spec_from_config, create_geometry
+from ..output.observers import (FieldOutput, ProbeOutput, ProgressLine, RunStatistics, StepTable,
+                                probe_labels)
+from ..output.injury import DamageOutput
+from ..solve.sensitivity import SensitivityOutput
+from ..output.writers import prepare_run_directory, write_json
+from ..model.problem import SkinProblem
+from ..solve.newton import NewtonSolver
+from ..solve.stepping import ConvergenceFailure, TimeStepper
 
 __all__ = ["run_scene", "scene_observers", "SceneFailed", "SceneInterrupted", "build_problem",
            "build_solvers", "git_revision"]
@@ -110,7 +110,7 @@ def _plot_figures(outdir: Path, comm) -> None:
     if comm.rank != 0:
         return
     try:
-        from .plots import plot_run
+        from ..output.plots import plot_run
 
         files = plot_run(outdir)
         log.info(f"[skin-fenicsx] figures: {', '.join(f.name for f in files) or 'none'}")
@@ -195,7 +195,7 @@ def run_scene(cfg: Config, outdir: Path, overwrite: bool = False, comm=MPI.COMM_
     resume
         Continue from the checkpoint in ``outdir``.
     observers
-        Further observers of the time loop (:class:`skin_fenicsx.observers.Observer`),
+        Further observers of the time loop (:class:`skin_fenicsx.output.observers.Observer`),
         called after the scene's own; those with a ``key`` are checkpointed too.
 
     Returns

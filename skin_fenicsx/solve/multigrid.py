@@ -1,6 +1,6 @@
 """Geometric multigrid for the displacement block on nested tensor-product meshes.
 
-The hexahedral (and Kuhn-tetrahedral) meshes of :mod:`skin_fenicsx.geometry` put their
+The hexahedral (and Kuhn-tetrahedral) meshes of :mod:`skin_fenicsx.model.geometry` put their
 nodes on a lattice: the product of one set of coordinate lines per axis.  ``mesh.refine:
 k`` halves every interval, so the lines of level k − 1 are every other line of level k.
 That is all this module needs: the prolongation from a coarse level to the next finer

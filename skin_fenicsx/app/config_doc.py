@@ -9,8 +9,8 @@ from __future__ import annotations
 import inspect
 from dataclasses import MISSING, Field, is_dataclass
 
-from .config import (CELSIUS, KELVIN, OTHER_LAYER_CELLS, PAPER_CELLS, PAPER_LAYERS, RULES,
-                     Config, Layer, config_keys, key_kind)
+from ..config import (CELSIUS, KELVIN, OTHER_LAYER_CELLS, PAPER_CELLS, PAPER_LAYERS, RULES,
+                      Config, Layer, config_keys, key_kind)
 
 __all__ = ["reference_markdown"]
 

@@ -39,11 +39,11 @@ from dolfinx import fem
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from .config import Config
-from .observers import Observer, probe_labels, probe_points
-from .output import write_csv
-from .points import PointEvaluator
-from .problem import indenter_depth
+from ..config import Config
+from ..output.observers import Observer, probe_labels, probe_points
+from ..output.writers import write_csv
+from ..output.points import PointEvaluator
+from ..model.problem import indenter_depth
 from .sensitivity_damage import DAMAGE_PARAMETERS, OmegaSensitivity
 
 __all__ = ["SensitivityOutput", "parameter_kind"]

@@ -32,7 +32,7 @@ Stacks (``solver.linear`` in a config):
   between layers) and thermal rows differ by orders of magnitude; it converges only
   where the layers are not that different (docs/performance.md).  ``solver.blocks: mg``
   keeps BoomerAMG on the temperature block and puts geometric multigrid on the
-  displacement block (:mod:`skin_fenicsx.multigrid`: nested lattice levels, Galerkin
+  displacement block (:mod:`skin_fenicsx.solve.multigrid`: nested lattice levels, Galerkin
   coarse operators, block-Jacobi smoothing over vertical node columns), temperature
   first as with direct blocks; its iterations grow little with the mesh
   (docs/scaling.md).  It needs a tensor-product mesh (hexahedra, or Kuhn tetrahedra).
@@ -51,7 +51,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat
+from .. import compat
 
 __all__ = ["STACKS", "MUMPS_ORDERINGS", "configure", "field_index_sets", "mumps_headroom",
            "mumps_options", "rigid_body_modes", "uses_krylov"]

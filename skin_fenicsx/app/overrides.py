@@ -17,8 +17,8 @@ from typing import Any, Iterable, Mapping
 
 import yaml
 
-from .config import (KELVIN, PAPER_LAYERS, Config, ConfigError, Layer, config_from_dict,
-                     config_keys, key_kind, load_yaml)
+from ..config import (KELVIN, PAPER_LAYERS, Config, ConfigError, Layer, config_from_dict,
+                      config_keys, key_kind, load_yaml)
 
 __all__ = ["Override", "parse_override", "apply_overrides", "load_config_with",
            "override_slug", "resolved_value"]

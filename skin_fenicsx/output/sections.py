@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from .config import KELVIN
+from ..config import KELVIN
 from .points import PointEvaluator
 
 __all__ = ["SectionSampler", "section_file"]

@@ -56,9 +56,10 @@ from typing import Any
 import ufl
 
 from . import constitutive as cm
-from .config import Physics
+from ..config import Physics
 
-__all__ = ["Material", "Switches", "FBarFields", "MixedFields", "BDF2Rate", "vertex_measure",
+__all__ = ["Material", "Switches", "FBarFields", "MixedFields", "BDF2Rate", "bdf_coefficients",
+           "vertex_measure",
            "heat_measures", "coupled_residual"]
 
 #: Reference-cell volumes (basix reference cells) for the vertex rule.
@@ -100,13 +101,34 @@ class BDF2Rate:
 
     ẏ ≈ a0 (y − y_n) − a2 (y_n − y_{n−1}), with a0 = (1 + 2ω)/(Δt (1 + ω)) and
     a2 = ω²/(Δt (1 + ω)), ω = Δt/Δt_prev; a0 = 1/Δt, a2 = 0 is backward Euler (the first
-    step).  The coefficients are constants set every step (:mod:`skin_fenicsx.timescheme`);
+    step).  The coefficients are constants set every step (:mod:`skin_fenicsx.solve.timescheme`);
     ``u_nm1``, ``theta_nm1`` are the state two levels back.
     """
     a0: Any
     a2: Any
     u_nm1: Any
     theta_nm1: Any
+
+
+def bdf_coefficients(h: float, h_prev: float | None) -> tuple[float, float, int]:
+    """(a0, a2, order) of ẏ ≈ a0 (y − y_n) − a2 (y_n − y_{n−1}).
+
+    Parameters
+    ----------
+    h
+        This step, t_{n+1} − t_n.
+    h_prev
+        The step before, t_n − t_{n−1}; None: backward Euler (no history).
+
+    Returns
+    -------
+    tuple
+        a0, a2 and the order of the formula.
+    """
+    if not h_prev:
+        return 1.0 / h, 0.0, 1
+    w = h / h_prev
+    return (1.0 + 2.0 * w) / (h * (1.0 + w)), w * w / (h * (1.0 + w)), 2
 
 
 def _rate(dt, y, y_n, y_nm1):

@@ -1,7 +1,8 @@
 """Coefficients of the time schemes and the local error estimate of a step.
 
 Backward Euler (order 1) and variable-step BDF2 (order 2) both write the time derivative
-at t_{n+1} as ẏ ≈ a0 (y − y_n) − a2 (y_n − y_{n−1}) (:class:`~skin_fenicsx.weakform.BDF2Rate`).
+at t_{n+1} as ẏ ≈ a0 (y − y_n) − a2 (y_n − y_{n−1})
+(:class:`~skin_fenicsx.model.weakform.BDF2Rate`).
 
 The local error of a step is estimated by Milne's device: the solution y_c of the implicit
 step and an explicit prediction y_p, the polynomial through the last p + 1 accepted states
@@ -19,29 +20,10 @@ import math
 import numpy as np
 from mpi4py import MPI
 
-__all__ = ["bdf_coefficients", "extrapolation_weights", "milne_factor", "ErrorEstimator",
+from ..model.weakform import bdf_coefficients
+
+__all__ = ["extrapolation_weights", "milne_factor", "ErrorEstimator",
            "next_step"]
-
-
-def bdf_coefficients(h: float, h_prev: float | None) -> tuple[float, float, int]:
-    """(a0, a2, order) of ẏ ≈ a0 (y − y_n) − a2 (y_n − y_{n−1}).
-
-    Parameters
-    ----------
-    h
-        This step, t_{n+1} − t_n.
-    h_prev
-        The step before, t_n − t_{n−1}; None: backward Euler (no history).
-
-    Returns
-    -------
-    tuple
-        a0, a2 and the order of the formula.
-    """
-    if not h_prev:
-        return 1.0 / h, 0.0, 1
-    w = h / h_prev
-    return (1.0 + 2.0 * w) / (h * (1.0 + w)), w * w / (h * (1.0 + w)), 2
 
 
 def extrapolation_weights(times, t: float) -> np.ndarray:

@@ -2,9 +2,9 @@
 
 Each ``check_*`` function takes a :class:`~skin_fenicsx.config.Config` (read from
 ``configs/verification/*.yaml``), runs it through the real path (config -> geometry ->
-problem -> solver -> outputs, :func:`skin_fenicsx.scene.run_scene`) unless told that the
+problem -> solver -> outputs, :func:`skin_fenicsx.app.scene.run_scene`) unless told that the
 run directory already holds the results, reads the run's outputs through
-:class:`~skin_fenicsx.rundir.RunDirectory` and returns measured and closed-form values
+:class:`~skin_fenicsx.output.rundir.RunDirectory` and returns measured and closed-form values
 side by side.  Nothing is asserted here: the pass criteria are in
 :mod:`skin_fenicsx.evidence.verify`.
 
@@ -22,7 +22,7 @@ import numpy as np
 from mpi4py import MPI
 from scipy.optimize import brentq
 
-from .rundir import RunDirectory
+from ..output.rundir import RunDirectory
 
 __all__ = ["lame", "piola_diagonal", "free_expansion_stretch", "uniaxial_lateral_stretch",
            "pennes_steady", "PennesProfile", "erfc_profile", "refined",
@@ -179,7 +179,7 @@ def refined(cfg, factor: int):
 
 def _run(cfg, outdir: Path, run: bool, comm) -> RunDirectory:
     """Run ``cfg`` into ``outdir`` (unless ``run`` is false) and return its reader."""
-    from .scene import run_scene
+    from ..app.scene import run_scene
 
     if run:
         run_scene(cfg, outdir, overwrite=True, comm=comm, quiet=True)
@@ -287,10 +287,10 @@ def _solve_and_read_P(cfg, P_exact, comm) -> dict:
     from dolfinx import fem
     from petsc4py import PETSc
 
-    from . import compat
-    from .scene import build_problem
-    from .solver import NewtonSolver
-    from .stepping import TimeStepper
+    from .. import compat
+    from ..app.scene import build_problem
+    from ..solve.newton import NewtonSolver
+    from ..solve.stepping import TimeStepper
     from .verification import dirichlet_reaction
 
     problem = build_problem(cfg, comm)

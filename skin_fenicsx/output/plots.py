@@ -323,7 +323,7 @@ def plot_study(header, rows, varied, out: Path, max_outputs: int = 16,
     Parameters
     ----------
     header, rows
-        The table of :func:`skin_fenicsx.study.study_rows`.
+        The table of :func:`skin_fenicsx.app.study.study_rows`.
     varied
         The varied keys (columns of the table).
     out

@@ -1,0 +1,2 @@
+"""The model: geometry, damage kinetics, constitutive laws, the weak form and the discrete
+problem of a scene."""
