@@ -34,6 +34,7 @@ __all__ = [
     "SENSITIVITY_GLOBAL", "OutputSpec", "Config", "load_config", "config_from_dict",
     "KELVIN", "PAPER_LAYERS", "PAPER_CELLS", "OTHER_LAYER_CELLS", "Check", "param",
     "temperature", "config_keys", "key_kind", "RULES", "CELSIUS", "load_yaml", "known_risks",
+    "DEFAULT_MATERIAL",
 ]
 
 KELVIN = 273.15
@@ -135,6 +136,8 @@ def _internal(**kw) -> Any:
 
 # --------------------------------------------------------------------------- records
 _TABLE_1 = "Table 1 by name (below); required for other names"
+#: The material law of a layer that names none (skin_fenicsx/model/materials).
+DEFAULT_MATERIAL = "neo_hookean"
 
 
 @dataclass(frozen=True)
@@ -159,12 +162,18 @@ class Layer:
                          help="metabolic supply per current volume", resolves=_TABLE_1)
     alpha: float = param(unit="1/K", check=NON_NEGATIVE,
                          help="thermal expansion coefficient", resolves=_TABLE_1)
+    material: str = param(DEFAULT_MATERIAL, help="material law: a name registered in "
+                          "skin_fenicsx/model/materials (neo_hookean: eq. 7); a layer of "
+                          "another law may carry the keys that law reads")
     damage_A: float | None = param(None, unit="1/s", check=POSITIVE,
                                    resolves="none; required with `damage.model: custom`",
                                    help="frequency factor A of the custom damage model")
     damage_Ea: float | None = param(None, unit="J/mol", check=POSITIVE,
                                     resolves="none; required with `damage.model: custom`",
                                     help="activation energy E_a of the custom damage model")
+    #: the keys of a layer whose ``material`` is not the default law that are not fields
+    #: here, as given (raw YAML values): checked by that law (model/materials)
+    material_keys: Mapping[str, Any] = _internal(default_factory=dict, repr=False)
 
 
 @dataclass(frozen=True)
@@ -742,7 +751,15 @@ def _read_layer(r: _Reader, names: set[str]) -> Layer:
     names.add(name)
     defaults = dict(_defaults(Layer), **PAPER_LAYERS.get(name, {}), name=name,
                     cells=PAPER_CELLS.get(name, OTHER_LAYER_CELLS))
-    return Layer(**_read_record(r, Layer, defaults))
+    extra = {}
+    if _read_value(r, Layer, _MATERIAL, DEFAULT_MATERIAL) != DEFAULT_MATERIAL:
+        # keys of another law: checked by that law where the scene is built
+        keys = {f.name for f in config_keys(Layer)}
+        extra = {k: r.data.pop(k) for k in list(r.data) if k not in keys}
+    return Layer(**_read_record(r, Layer, defaults), material_keys=extra)
+
+
+_MATERIAL = next(f for f in fields(Layer) if f.name == "material")
 
 
 def _read_layers(source: str, data: Any) -> tuple[Layer, ...]:

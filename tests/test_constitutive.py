@@ -1,4 +1,6 @@
-"""The UFL constitutive model against closed forms, at random states."""
+"""The UFL constitutive model of eq. 7 (the neo-Hookean law through the generic stress,
+entropy and heating) against closed forms, at random states.  Every registered law's
+stress against its own closed form: tests/test_materials.py."""
 
 import numpy as np
 import pytest
@@ -8,6 +10,14 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from skin_fenicsx.model import constitutive as cm
+from skin_fenicsx.model.materials import NeoHookean, Parameters
+
+LAW = NeoHookean()
+
+
+def _params(E, nu, alpha, cF, th0):
+    """Eq. 7's parameters (ρ c = cF with c = 1) as a law's :class:`Parameters`."""
+    return Parameters(dict(E=E, nu=nu, alpha=alpha, rho=cF, c=1.0, k0=0.445, theta0=th0))
 
 
 @pytest.fixture(scope="module")
@@ -37,9 +47,9 @@ def test_piola_from_diff_equals_eq8(cube, seed):
     Fc = fem.Constant(cube, PETSc.ScalarType(Fv))
     F = ufl.variable(Fc)
     theta = fem.Constant(cube, PETSc.ScalarType(th))
-    lmbda, mu = cm.lame_parameters(E, nu)
-    P = cm.piola_stress(F, theta, lmbda, mu, alpha, cF, th0)
-    P8 = cm.closed_form_piola(Fc, theta, lmbda, mu, alpha, th0)
+    p = _params(E, nu, alpha, cF, th0)
+    P = cm.piola_stress(LAW, F, theta, p)
+    P8 = LAW.closed_form_piola(Fc, theta, p)
     diff = _value(cube, ufl.inner(P - P8, P - P8))
     scale = _value(cube, ufl.inner(P8, P8))
     assert scale > 1.0
@@ -65,9 +75,9 @@ def test_entropy_and_thermoelastic_heating(cube):
     E, nu, alpha, cF, th0 = 102.0, 0.48, 1e-4, 4.284, 310.15
     F = ufl.variable(fem.Constant(cube, PETSc.ScalarType(Fv)))
     theta = ufl.variable(fem.Constant(cube, PETSc.ScalarType(th)))
-    lmbda, mu = cm.lame_parameters(E, nu)
-    eta = cm.entropy(F, theta, lmbda, mu, alpha, cF, th0)
-    P = cm.piola_stress(F, theta, lmbda, mu, alpha, cF, th0)
+    p = _params(E, nu, alpha, cF, th0)
+    eta = cm.entropy(LAW, F, theta, p)
+    P = cm.piola_stress(LAW, F, theta, p)
     H = cm.thermoelastic_heating(P, theta, fem.Constant(cube, PETSc.ScalarType(Fdot)))
     lm = E * nu / ((1 + nu) * (1 - 2 * nu))
     kap = lm + 2 * (E / (2 * (1 + nu))) / 3
@@ -88,8 +98,13 @@ def test_duhamel_area_ratio_and_pennes(cube):
     gc = fem.Constant(cube, PETSc.ScalarType(g))
     Q = cm.duhamel_flux(gc, Cc, 0.445)
     Q_np = -0.445 * np.linalg.solve(C, g)
+    Fc = fem.Constant(cube, PETSc.ScalarType(Fv))
+    Q_law = cm.heat_flux(LAW, Fc, Cc, gc, _params(1.0, 0.3, 0.0, 1.0, 310.0))
+    Q_fourier = cm.heat_flux(LAW, Fc, Cc, gc, _params(1.0, 0.3, 0.0, 1.0, 310.0), False)
     for i in range(3):
         assert _value(cube, Q[i]) == pytest.approx(Q_np[i], rel=1e-12)
+        assert _value(cube, Q_law[i]) == pytest.approx(Q_np[i], rel=1e-12)
+        assert _value(cube, Q_fourier[i]) == pytest.approx(-0.445 * g[i], rel=1e-12)
     N = ufl.as_vector((0.0, 0.0, 1.0))
     J = np.linalg.det(Fv)
     a = cm.area_ratio(fem.Constant(cube, PETSc.ScalarType(J)), Cc, N, "nanson")

@@ -15,6 +15,8 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from skin_fenicsx.model import constitutive as cm
+from skin_fenicsx.model.materials import NeoHookean, Parameters
+from skin_fenicsx.model.materials.neo_hookean import bulk_modulus, lame_parameters
 from skin_fenicsx.config import ConfigError, config_from_dict
 from skin_fenicsx.evidence import stability as ST
 
@@ -40,20 +42,21 @@ def test_mixed_energy_is_the_free_energy_where_theta_is_J(seed):
         Fv[:, 0] *= -1
     th_v, p_v = 300.0 + 60.0 * rng.random(), rng.standard_normal()
     E, nu, alpha, cF, th0 = 10.2, 0.4999, 1e-4, 3.6, 310.15
-    lmbda, mu = cm.lame_parameters(E, nu)
-    kappa = cm.bulk_modulus(lmbda, mu)
+    lmbda, mu = lame_parameters(E, nu)
+    kappa = bulk_modulus(lmbda, mu)
+    law, prm = NeoHookean(), Parameters(dict(E=E, nu=nu, alpha=alpha, rho=cF, c=1.0, theta0=th0))
     const = lambda v: fem.Constant(cube, PETSc.ScalarType(v))  # noqa: E731
     F, theta = ufl.variable(const(Fv)), const(th_v)
     J = float(np.linalg.det(Fv))
     Theta = ufl.variable(const(J))
-    psi = _value(cube, cm.free_energy(F, theta, lmbda, mu, alpha, cF, th0))
-    pi = cm.mixed_free_energy(F, Theta, const(p_v), theta, lmbda, mu, alpha, cF, th0)
+    psi = _value(cube, cm.free_energy(law, F, theta, prm))
+    pi = cm.mixed_free_energy(law, F, Theta, const(p_v), theta, prm)
     assert _value(cube, pi) == pytest.approx(psi, rel=1e-12, abs=1e-9)
     # p at stationarity in Θ, from the closed form of ∂Ψ_λ/∂Θ
     lnJ = np.log(J)
     p_star = lmbda * lnJ / J - 3 * alpha * kappa * (th_v - th0) * (1 - lnJ) / J**2
-    pi_star = cm.mixed_free_energy(F, Theta, const(p_star), theta, lmbda, mu, alpha, cF, th0)
-    P8 = cm.closed_form_piola(F, theta, lmbda, mu, alpha, th0)
+    pi_star = cm.mixed_free_energy(law, F, Theta, const(p_star), theta, prm)
+    P8 = law.closed_form_piola(F, theta, prm)
     dP = ufl.diff(pi_star, F) - P8
     assert np.sqrt(_value(cube, ufl.inner(dP, dP)) / _value(cube, ufl.inner(P8, P8))) < 1e-10
     assert abs(_value(cube, ufl.diff(pi_star, Theta))) < 1e-9 * abs(lmbda)
@@ -62,8 +65,9 @@ def test_mixed_energy_is_the_free_energy_where_theta_is_J(seed):
 def test_shear_part_is_bounded_below_as_J_vanishes():
     """The split keeps −μ ln J with the shear part: Ψ_μ(F) → +∞ as J → 0."""
     cube = mesh.create_unit_cube(COMM, 1, 1, 1)
-    vals = [_value(cube, cm.shear_energy(fem.Constant(cube, PETSc.ScalarType(
-        np.diag([1.0, 1.0, j]))), 1.0)) for j in (1e-1, 1e-3, 1e-6)]
+    prm = Parameters(dict(E=2.6, nu=0.3))  # μ = 1
+    vals = [_value(cube, NeoHookean().shear_energy(fem.Constant(cube, PETSc.ScalarType(
+        np.diag([1.0, 1.0, j]))), prm)) for j in (1e-1, 1e-3, 1e-6)]
     assert vals[0] < vals[1] < vals[2] and vals[2] > 5.0
 
 

@@ -185,10 +185,12 @@ def main(argv=None) -> int:
     if args.command == "sweep":
         return _sweep(args)
     from ..config import ConfigError
+    from ..model.materials import layer_laws
     from .overrides import load_config_with
 
     try:
         cfg = load_config_with(args.config, args.overrides)
+        layer_laws(cfg)  # every layer's material law is registered and reads its keys
     except ConfigError as exc:
         return _fail(str(exc))
     return _COMMANDS[args.command](args, cfg)

@@ -93,7 +93,8 @@ def _top_level() -> list[str]:
 def _paper_layers() -> list[str]:
     """Table 1 of the paper: the values a layer named like the paper's takes."""
     keys = [f for f in config_keys(Layer)
-            if f.name != "name" and not f.name.startswith("damage_")]  # not in Table 1
+            if f.name not in ("name", "material")
+            and not f.name.startswith("damage_")]  # not in Table 1
     heads = [f"{f.name} ({f.metadata['unit']})" if f.metadata["unit"] else f.name for f in keys]
     rows = ["| name | " + " | ".join(heads) + " |", "|---" * (len(keys) + 1) + "|"]
     for name, values in PAPER_LAYERS.items():

@@ -4,7 +4,9 @@ Manufactured solutions (MMS) for the fully coupled problem are written once, in 
 functions of the reference coordinates X and a time constant.  The body force, the heat
 supply, the traction and the surface flux data are derived from those same expressions
 with the constitutive functions of :mod:`skin_fenicsx.model.constitutive` (UFL ``diff``,
-``grad``, ``div``), so the solver and the data share one definition of the model.
+``grad``, ``div``) and the material law of the problem (any registered law,
+:mod:`skin_fenicsx.model.materials`), so the solver and the data share one definition of
+the model.
 
 Two families of exact solutions are used:
 
@@ -37,13 +39,15 @@ from petsc4py import PETSc
 
 from .. import compat
 from ..model import constitutive as cm
+from ..model.materials import DEFAULT_MATERIAL, MaterialLaw, get_law
 from ..config import SolverSpec
 from ..output.observers import Observer
 from ..solve.newton import NewtonSolver
 from ..model.weakform import (BDF2Rate, Material, MixedFields, Switches, bdf_coefficients,
                               coupled_residual)
 
-__all__ = ["MMSParameters", "MMS_PARAMETERS", "MMS_SOLVER", "smooth_solution",
+__all__ = ["MMSParameters", "MMS_PARAMETERS", "MMS_SOLVER", "mms_law", "mms_material",
+           "smooth_solution",
            "affine_solution", "manufactured_data", "ManufacturedProblem", "unit_cube",
            "observed_rates", "spatial_level", "spatial_study", "temporal_study", "step_times",
            "taylor_test",
@@ -116,11 +120,22 @@ def affine_solution(X, t, T0):
     return u, theta
 
 
-def mms_material(mesh, p: MMSParameters = MMS_PARAMETERS) -> Material:
+def mms_law(law: str | MaterialLaw = DEFAULT_MATERIAL) -> MaterialLaw:
+    """A registered law by name (or the law itself)."""
+    return law if isinstance(law, MaterialLaw) else get_law(law)
+
+
+def mms_material(mesh, p: MMSParameters = MMS_PARAMETERS,
+                 law: str | MaterialLaw = DEFAULT_MATERIAL) -> Material:
+    """Constants of the manufactured solutions for ``law``: each parameter it reads from
+    ``p`` (a field of that name) or from the law's :meth:`MaterialLaw.example_values`."""
+    law = mms_law(law)
     c = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
-    return Material(E=c(p.E), nu=c(p.nu), rho=c(p.rho), c=c(p.c), k0=c(p.k0),
-                    omega_b=c(p.omega_b), q_met=c(p.q_met), alpha=c(p.alpha),
-                    rho_b=c(p.rho_b), c_b=c(p.c_b), theta_art=c(p.T_art), theta0=c(p.T0))
+    example = law.example_values()
+    values = {n: c(getattr(p, n) if hasattr(p, n) else example[n]) for n in law.parameters}
+    return Material.single(law, values, omega_b=c(p.omega_b), q_met=c(p.q_met),
+                           rho_b=c(p.rho_b), c_b=c(p.c_b), theta_art=c(p.T_art),
+                           theta0=c(p.T0))
 
 
 def manufactured_data(u, theta, u_rate, theta_rate, mat: Material, sw: Switches, N, h,
@@ -135,9 +150,9 @@ def manufactured_data(u, theta, u_rate, theta_rate, mat: Material, sw: Switches,
     F = ufl.variable(ufl.Identity(3) + ufl.grad(u))
     J, C = ufl.det(F), F.T * F
     th = ufl.variable(theta)
-    lmbda, mu = cm.lame_parameters(mat.E, mat.nu)
-    P = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
-    Q = cm.duhamel_flux(ufl.grad(theta), C, mat.k0, pullback=sw.duhamel_pullback)
+    (part,) = mat.laws  # one law on the whole cube
+    P = cm.piola_stress(part.law, F, th, part.params)
+    Q = cm.heat_flux(part.law, F, C, ufl.grad(theta), part.params, pullback=sw.duhamel_pullback)
     zero = 0 * theta
     q_per = (cm.pennes_supply(th, mat.rho_b, mat.c_b, mat.omega_b, mat.theta_art)
              if sw.perfusion else zero)
@@ -200,7 +215,8 @@ class ManufacturedProblem:
     def __init__(self, mesh, exact=smooth_solution, mode="spatial", dt=1.0, t0=0.0,
                  quadrature_degree=2, params: MMSParameters = MMS_PARAMETERS,
                  sw: Switches = ALL_TERMS, solver: SolverSpec = MMS_SOLVER,
-                 scheme: str = "be", volumetric: str = "standard", degree: int = 1):
+                 scheme: str = "be", volumetric: str = "standard", degree: int = 1,
+                 law: str | MaterialLaw = DEFAULT_MATERIAL):
         if volumetric not in ("standard", "mixed"):
             raise ValueError(f"volumetric {volumetric!r} is not 'standard' or 'mixed'")
         if degree not in (1, 2) or (degree == 2 and volumetric != "standard"):
@@ -217,7 +233,7 @@ class ManufacturedProblem:
         self.t_old, self.t_new, self.dt = self._const(t0), self._const(t0 + dt), self._const(dt)
         self._spaces()
         self.X = ufl.SpatialCoordinate(mesh)
-        self.material = mms_material(mesh, params)
+        self.material = mms_material(mesh, params, law)
         previous, rates = self._exact_and_rates()
         top, dirichlet = self._top_and_dirichlet_facets()
         self._forms(previous, rates, top, quadrature_degree, sw)
@@ -321,11 +337,9 @@ class ManufacturedProblem:
 
     def _exact_volume(self):
         """(Θ, p̃) of the exact state: J of the exact u and ∂Ψ_λ/∂Θ there, over the scale."""
-        p, mat = self.params, self.material
-        lmbda, mu = cm.lame_parameters(p.E, p.nu)
+        (part,) = self.material.laws
         J = ufl.variable(ufl.det(ufl.Identity(3) + ufl.grad(self.u_exact)))
-        psi = cm.volumetric_energy(J, self.theta_exact, lmbda, cm.bulk_modulus(lmbda, mu),
-                                   mat.alpha, mat.theta0)
+        psi = part.law.volumetric_energy(J, self.theta_exact, part.params)
         return J, ufl.diff(psi, J) / self.p_scale
 
     def _boundary_conditions(self, facets):
@@ -508,13 +522,14 @@ def unit_cube(n: int, cell_type: str, comm=MPI.COMM_WORLD):
 def spatial_level(n: int, cell_type: str, quadrature_degree: int = 2, comm=MPI.COMM_WORLD,
                   dt: float = 1.0, exact=smooth_solution, params: MMSParameters = MMS_PARAMETERS,
                   solver: SolverSpec = MMS_SOLVER, volumetric: str = "standard",
-                  guess: str = "previous", degree: int = 1) -> dict:
+                  guess: str = "previous", degree: int = 1,
+                  law: str | MaterialLaw = DEFAULT_MATERIAL) -> dict:
     """One MMS step on the unit cube of n³ (hex) or 6n³ (tet) cells: errors and sizes
     (``volumetric``, ``guess``, ``degree``: see :class:`ManufacturedProblem` and its
-    ``step``)."""
+    ``step``; ``law`` a registered material law)."""
     prob = ManufacturedProblem(unit_cube(n, cell_type, comm), exact, mode="spatial", dt=dt,
                                quadrature_degree=quadrature_degree, params=params,
-                               solver=solver, volumetric=volumetric, degree=degree)
+                               solver=solver, volumetric=volumetric, degree=degree, law=law)
     try:
         res = prob.step(dt, guess)
         row = dict(n=n, h=1.0 / n, dofs=prob.W.dofmap.index_map.size_global
@@ -548,7 +563,8 @@ def step_times(m: int, t_end: float, pattern: str = "uniform") -> np.ndarray:
 
 def temporal_study(n: int = 8, steps=(4, 8, 16, 32), t_end: float = 1.0,
                    cell_type: str = "hexahedron", comm=MPI.COMM_WORLD, scheme: str = "be",
-                   pattern: str = "uniform") -> list[dict]:
+                   pattern: str = "uniform",
+                   law: str | MaterialLaw = DEFAULT_MATERIAL) -> list[dict]:
     """Time steps on a fixed mesh with the affine-in-space solution (no space error):
     errors at t_end; ``dt`` is the largest step of each run."""
     rows = []
@@ -557,7 +573,7 @@ def temporal_study(n: int = 8, steps=(4, 8, 16, 32), t_end: float = 1.0,
         times = step_times(m, t_end, pattern)
         dt_max = float(np.max(np.diff(np.concatenate([[0.0], times]))))
         prob = ManufacturedProblem(mesh, affine_solution, mode="temporal", dt=times[0],
-                                   scheme=scheme)
+                                   scheme=scheme, law=law)
         for t in times:
             prob.step(float(t))
         rows.append(dict(steps=m, dt=dt_max, **prob.errors()))

@@ -1,8 +1,12 @@
-"""Constitutive laws of the thermo-hyperelastic skin model, in pure UFL.
+"""The thermo-hyperelastic model in pure UFL, for any material law.
 
-One function per equation of the model specification (McBride et al. 2016, eqs. 4-9).
-Nothing here touches meshes, files, MPI or configuration: inputs are UFL expressions
-(or numbers), outputs are UFL expressions.  Units: mm, s, N, K.
+One function per equation of the model specification (McBride et al. 2016, eqs. 4-11)
+that does not depend on the material law, and the quantities every law's free energy
+gives by the same rule: Ψ = Ψ_μ(F) + Ψ_λ(J, ϑ) + Ψ_ϑ(ϑ) and its stress, entropy and
+three-field form.  A law (:class:`skin_fenicsx.model.materials.MaterialLaw`) supplies the
+three parts of Ψ and its heat parts; ``p`` is its :class:`~skin_fenicsx.model.materials.
+Parameters`.  Nothing here touches meshes, files, MPI or configuration: inputs are UFL
+expressions (or numbers), outputs are UFL expressions.  Units: mm, s, N, K.
 """
 
 from __future__ import annotations
@@ -10,25 +14,12 @@ from __future__ import annotations
 import ufl
 
 __all__ = [
-    "lame_parameters", "bulk_modulus", "kinematics", "free_energy", "piola_stress",
-    "entropy", "closed_form_piola", "cauchy_stress", "green_lagrange",
-    "duhamel_flux", "pennes_supply", "metabolic_supply", "reference_supply",
-    "thermoelastic_heating", "area_ratio", "newton_cooling_flux", "fbar", "fbar_stress",
-    "thermal_volume_change", "shear_energy", "volumetric_energy", "thermal_energy",
-    "mixed_free_energy",
+    "kinematics", "free_energy", "piola_stress", "entropy", "mixed_free_energy", "stresses",
+    "heat_flux",
+    "cauchy_stress", "green_lagrange", "duhamel_flux", "pennes_supply", "metabolic_supply",
+    "reference_supply", "thermoelastic_heating", "area_ratio", "newton_cooling_flux", "fbar",
+    "fbar_stress", "thermal_volume_change",
 ]
-
-
-def lame_parameters(E, nu):
-    """(λ, μ) in N/mm² from Young's modulus E and Poisson's ratio ν."""
-    lmbda = E * nu / ((1 + nu) * (1 - 2 * nu))
-    mu = E / (2 * (1 + nu))
-    return lmbda, mu
-
-
-def bulk_modulus(lmbda, mu):
-    """κ = λ + 2μ/3."""
-    return lmbda + 2 * mu / 3
 
 
 def kinematics(u):
@@ -38,83 +29,77 @@ def kinematics(u):
     return F, ufl.det(F), F.T * F
 
 
-def shear_energy(F, mu):
-    """The μ-scaled part of Ψ (eq. 7), N/mm²: ½μ(F:F − 3 − 2 ln J).
-
-    What remains of the mechanical energy when the λ- and κ-scaled part
-    (:func:`volumetric_energy`) is taken out: no term of it grows as ν → ½, and it grows
-    without bound as J → 0 by itself (the split leaves each part bounded below).
-    """
-    J = ufl.det(F)
-    d = F.ufl_shape[0]
-    return 0.5 * mu * (ufl.inner(F, F) - d - 2 * ufl.ln(J))
+def free_energy(law, F, theta, p):
+    """Helmholtz free energy Ψ(F, ϑ) per reference volume, N/mm²:
+    Ψ_μ(F) + Ψ_λ(det F, ϑ) + Ψ_ϑ(ϑ) of ``law`` (eq. 7 for the neo-Hookean law)."""
+    return (law.shear_energy(F, p) + law.volumetric_energy(ufl.det(F), theta, p)
+            + law.thermal_energy(theta, p))
 
 
-def volumetric_energy(J, theta, lmbda, kappa, alpha, theta0):
-    """The λ- and κ-scaled part of Ψ (eq. 7), N/mm²: ½λ ln²J − 3ακ(ϑ − ϑ0) ln J / J.
-
-    The only part of the free energy whose stiffness grows without bound as ν → ½, and the
-    only part through which temperature and deformation are coupled.  ``J`` may be det F
-    or an independent dilatation field (:func:`mixed_free_energy`).
-    """
-    lnJ = ufl.ln(J)
-    return 0.5 * lmbda * lnJ**2 - 3 * alpha * kappa * (theta - theta0) * lnJ / J
-
-
-def thermal_energy(theta, c_F, theta0, xi0=0.0):
-    """The purely thermal part of Ψ (eq. 7): c_F[ϑ − ϑ0 − ϑ ln(ϑ/ϑ0)] − Ξ0(ϑ − ϑ0)."""
-    return c_F * (theta - theta0 - theta * ufl.ln(theta / theta0)) - xi0 * (theta - theta0)
-
-
-def free_energy(F, theta, lmbda, mu, alpha, c_F, theta0, xi0=0.0):
-    """Helmholtz free energy Ψ(F, ϑ) per reference volume (eq. 7), N/mm².
-
-    Ψ = ½λ ln²J + ½μ(F:F − 3 − 2 ln J) − 3ακ(ϑ − ϑ0) ln J / J
-        + c_F[ϑ − ϑ0 − ϑ ln(ϑ/ϑ0)] − Ξ0(ϑ − ϑ0),
-
-    assembled as :func:`shear_energy` + :func:`volumetric_energy` + :func:`thermal_energy`.
-    """
-    kappa = bulk_modulus(lmbda, mu)
-    return (shear_energy(F, mu)
-            + volumetric_energy(ufl.det(F), theta, lmbda, kappa, alpha, theta0)
-            + thermal_energy(theta, c_F, theta0, xi0))
-
-
-def mixed_free_energy(F, Theta, p, theta, lmbda, mu, alpha, c_F, theta0, xi0=0.0):
+def mixed_free_energy(law, F, Theta, pressure, theta, p):
     """The three-field (Hu–Washizu) energy density Π(F, Θ, p, ϑ), N/mm².
 
     Π = Ψ_μ(F) + Ψ_λ(Θ, ϑ) + p (J − Θ) + Ψ_ϑ(ϑ), with the dilatation Θ and the pressure p
-    independent fields.  Stationarity in p gives Θ = J, and then Π = Ψ(F, ϑ) of eq. 7;
+    independent fields.  Stationarity in p gives Θ = J, and then Π = Ψ(F, ϑ);
     stationarity in Θ gives p = ∂Ψ_λ/∂Θ.  Discretised with Θ and p one degree below u
     (Taylor–Hood), near-incompressibility is imposed weakly and the P2/Q2 displacement does
-    not lock as ν → ½.  ``F``, ``Theta`` and ``p`` should be ``ufl.variable`` s for the
-    derivatives.
+    not lock as ν → ½.  ``F``, ``Theta`` and ``pressure`` should be ``ufl.variable`` s for
+    the derivatives.
     """
-    kappa = bulk_modulus(lmbda, mu)
-    return (shear_energy(F, mu) + volumetric_energy(Theta, theta, lmbda, kappa, alpha, theta0)
-            + p * (ufl.det(F) - Theta) + thermal_energy(theta, c_F, theta0, xi0))
+    return (law.shear_energy(F, p) + law.volumetric_energy(Theta, theta, p)
+            + pressure * (ufl.det(F) - Theta) + law.thermal_energy(theta, p))
 
 
-def piola_stress(F, theta, lmbda, mu, alpha, c_F, theta0):
+def piola_stress(law, F, theta, p):
     """First Piola-Kirchhoff stress P = ∂Ψ/∂F by symbolic differentiation.
 
     ``F`` must be a ``ufl.variable`` (as returned by :func:`kinematics`).
     """
-    return ufl.diff(free_energy(F, theta, lmbda, mu, alpha, c_F, theta0), F)
+    return ufl.diff(free_energy(law, F, theta, p), F)
 
 
-def entropy(F, theta, lmbda, mu, alpha, c_F, theta0, xi0=0.0):
+def entropy(law, F, theta, p):
     """η = −∂Ψ/∂ϑ per reference volume; ``theta`` must be a ``ufl.variable``."""
-    return -ufl.diff(free_energy(F, theta, lmbda, mu, alpha, c_F, theta0, xi0), theta)
+    return -ufl.diff(free_energy(law, F, theta, p), theta)
 
 
-def closed_form_piola(F, theta, lmbda, mu, alpha, theta0):
-    """Eq. 8 typed by hand; used only to check :func:`piola_stress`."""
-    J = ufl.det(F)
-    Finv_T = ufl.inv(F).T
-    kappa = bulk_modulus(lmbda, mu)
-    return ((lmbda * ufl.ln(J) - mu) * Finv_T + mu * F
-            - 3 * alpha * kappa / J * (theta - theta0) * (1 - ufl.ln(J)) * Finv_T)
+def stresses(law, F, theta, p, volumetric="standard", J_hat=None, Theta=None, pressure=None):
+    """(F_m, P_m, P): the gradient the energy sees, its stress, and the stress of the
+    momentum balance, for any law.
+
+    ``standard``: F, P = ∂Ψ/∂F, P.  ``fbar``: F̄ of the volume change ``J_hat``,
+    P̄ = ∂Ψ/∂F̄ and its pull to F (:func:`fbar_stress`).  ``mixed``: Θ (``Theta``), the
+    dilatation stress ∂Π/∂Θ and P = ∂Π/∂F of the three-field energy with ``pressure``.
+    ``F`` must be a ``ufl.variable``, and ``theta`` too for derivatives in ϑ.
+    """
+    if volumetric == "fbar":
+        F_m = ufl.variable(fbar(F, J_hat))
+        P_m = piola_stress(law, F_m, theta, p)
+        return F_m, P_m, fbar_stress(P_m, F, J_hat)  # in equilibrium: ∫ P : Grad δu = 0
+    if volumetric == "mixed":
+        Theta = ufl.variable(Theta)
+        Pi = mixed_free_energy(law, F, Theta, pressure, theta, p)
+        return Theta, ufl.diff(Pi, Theta), ufl.diff(Pi, F)
+    if volumetric == "standard":
+        P = piola_stress(law, F, theta, p)
+        return F, P, P
+    raise ValueError(f"volumetric formulation {volumetric!r} is not 'standard', 'fbar' or "
+                     "'mixed'")
+
+
+def heat_flux(law, F, C, grad_theta, p, pullback=True):
+    """Referential heat flux Q of the law's conductivity J k (:meth:`MaterialLaw.
+    conductivity`): Duhamel's −k0 C⁻¹ Grad ϑ (eq. 9) for a scalar, −F⁻¹ (J k) F⁻ᵀ Grad ϑ
+    for a tensor; without the pull-back, Fourier's −(J k at F = I) Grad ϑ."""
+    if not pullback:
+        F = ufl.Identity(F.ufl_shape[0])
+    K = law.conductivity(F, p)
+    if getattr(K, "ufl_shape", ()) == ():
+        return duhamel_flux(grad_theta, C, K, pullback)
+    if not pullback:
+        return -K * grad_theta
+    Finv = ufl.inv(F)
+    return -Finv * K * Finv.T * grad_theta
 
 
 def cauchy_stress(P, F):
@@ -191,9 +176,8 @@ def fbar_stress(P_bar, F, J_bar):
 
 
 def thermal_volume_change(theta, alpha, theta0):
-    """J_ϑ = exp(3α(ϑ − ϑ0)): the volume change of free thermal expansion to first order.
-
-    (Ψ's stress-free J at ϑ has ln J = 3α(ϑ − ϑ0) + O((α(ϑ − ϑ0))²).)  The F-bar option
-    averages J/J_ϑ, the mechanical part of the volume change.
-    """
+    """J_ϑ = exp(3α(ϑ − ϑ0)): the volume change of free isotropic thermal expansion with
+    the coefficient α, to first order (for eq. 7, Ψ's stress-free J at ϑ has
+    ln J = 3α(ϑ − ϑ0) + O((α(ϑ − ϑ0))²)).  The F-bar option averages J/J_ϑ, the
+    mechanical part of the volume change (:meth:`MaterialLaw.thermal_volume_change`)."""
     return ufl.exp(3 * alpha * (theta - theta0))

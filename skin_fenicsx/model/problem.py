@@ -22,12 +22,14 @@ from .. import compat
 from ..config import Config, Indenter
 from .damage import model_from_config, perfusion_factor, ufl_rate
 from .geometry import FACETS, Geometry
+from .materials import LawPart, Parameters, layer_laws
 from .weakform import (BDF2Rate, FBarFields, Material, MixedFields, bdf_coefficients,
                        coupled_residual, vertex_measure)
 
 __all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
 
-_MAT_KEYS = ("E", "nu", "rho", "c", "k0", "omega_b", "q_met", "alpha")
+#: Per-layer fields of the tissue that no material law reads (perfusion, metabolism).
+_TISSUE_KEYS = ("omega_b", "q_met")
 
 
 def indenter_depth(ind: Indenter, t: float) -> float:
@@ -127,22 +129,53 @@ class SkinProblem:
                               {name: n_main + i for i, (name, _) in enumerate(extra)})
 
     def _material(self) -> Material:
+        """The layers' laws (each over its layers' cells when they differ) and one
+        piecewise-constant field per parameter the laws read, and per tissue field."""
         mesh, cfg = self.mesh, self.cfg
         V0 = compat.function_space(
             mesh, compat.lagrange_element(compat.cell_name(mesh), 0, family="DG"))
         self.V0 = V0
-        fields = {}
-        for key in _MAT_KEYS:
-            f = fem.Function(V0, name=key)
-            for i, layer in enumerate(cfg.layers, start=1):
-                cells = self.geometry.cell_tags.find(i)
-                f.x.array[cells] = getattr(layer, key)
-            f.x.scatter_forward()
-            fields[key] = f
-        self.material_fields = fields
+        laws = layer_laws(cfg)  # [(law, {parameter: value})] per layer, top first
+        names = list(dict.fromkeys(n for law, _ in laws for n in law.parameters))
+        self.material_fields = fields = {}
+        for key in names + [k for k in _TISSUE_KEYS if k not in names]:
+            # a layer whose law does not read the parameter: the first value of another
+            fallback = next((vals[key] for _, vals in laws if key in vals), 0.0)
+            values = [vals.get(key, getattr(layer, key, fallback))
+                      for layer, (_, vals) in zip(cfg.layers, laws)]
+            fields[key] = self._layer_field(key, values)
         const = lambda v: fem.Constant(mesh, PETSc.ScalarType(v))  # noqa: E731
-        return Material(**fields, rho_b=const(cfg.blood.rho), c_b=const(cfg.blood.c),
-                        theta_art=const(cfg.blood.T_art), theta0=const(cfg.T_core))
+        theta0 = const(cfg.T_core)
+        parts = self._law_parts(laws, fields, theta0)
+        return Material(parts, omega_b=fields["omega_b"], q_met=fields["q_met"],
+                        rho_b=const(cfg.blood.rho), c_b=const(cfg.blood.c),
+                        theta_art=const(cfg.blood.T_art), theta0=theta0,
+                        fields={n: fields[n] for n in names})
+
+    def _layer_field(self, name, values):
+        """A DG0 field with ``values[i]`` on the cells of layer i (top first)."""
+        f = fem.Function(self.V0, name=name)
+        for i, value in enumerate(values, start=1):
+            f.x.array[self.geometry.cell_tags.find(i)] = value
+        f.x.scatter_forward()
+        return f
+
+    def _law_parts(self, laws, fields, theta0) -> tuple:
+        """One :class:`LawPart` per law of the scene: over every cell if there is one law,
+        else over its layers' cells (tags) with an indicator field for the outputs."""
+        by_name = {}
+        for i, (law, _) in enumerate(laws, start=1):
+            by_name.setdefault(law.name, (law, []))[1].append(i)
+        parts = []
+        for law, tags in by_name.values():
+            params = Parameters(dict({n: fields[n] for n in law.parameters}, theta0=theta0))
+            if len(by_name) == 1:
+                parts.append(LawPart(law, params))
+                continue
+            indicator = self._layer_field(f"is_{law.name}",
+                                          [float(i in tags) for i in range(1, len(laws) + 1)])
+            parts.append(LawPart(law, params, tuple(tags), indicator))
+        return tuple(parts)
 
     def damage_models(self) -> list:
         """The damage model of each layer (:mod:`skin_fenicsx.model.damage`), top first."""
@@ -318,15 +351,14 @@ class SkinProblem:
         """J̄ of u = 0 at ϑ = T_initial: the average of 1/J_ϑ (1 if T_initial = ϑ_core)."""
         import dolfinx.fem.petsc as fem_petsc
 
-        from .constitutive import thermal_volume_change
-
         V = self._out["Jbar"].function_space
         T0 = self.cfg.T_initial if self.fields.T_space is not None else self.cfg.T_core
         r = ufl.TestFunction(V)
         dT = fem.Constant(self.mesh, PETSc.ScalarType(T0))
-        inv = 1.0 / thermal_volume_change(dT, self.material.alpha, self.material.theta0)
+        inv = sum(1.0 / p.law.thermal_volume_change(dT, p.params) * r * p.measure(self.dx)
+                  for p in self.material.laws)
         vecs = []
-        for form in (inv * r * self.dx, r * self._jbar.dx):
+        for form in (inv, r * self._jbar.dx):
             b = fem_petsc.assemble_vector(fem.form(form))
             b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
             b.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)

@@ -1,29 +1,38 @@
-"""Residual of the coupled problem (eqs. 10-11) from the constitutive laws, in pure UFL.
+"""Residual of the coupled problem (eqs. 10-11) from the material laws, in pure UFL.
 
-Backward Euler in time.  The same function serves the scenes and the manufactured-
-solution tests, which add a body force and an extra heat supply.
+Backward Euler or variable-step BDF2 in time (``dt`` a constant or a :class:`BDF2Rate`).
+The same function serves the scenes and the manufactured-solution tests, which add a body
+force and an extra heat supply.  Every term that depends on the material law (stress,
+capacity, conduction, thermoelastic heating, the F-bar and mixed volume terms) is built
+from the law's free energy and heat parts (:mod:`skin_fenicsx.model.materials`) and
+integrated over that law's cells; with one law for the whole scene the measure is the
+whole ``dx``.
 
 Options of the discretisation (``physics`` in a config, see docs/stability.md):
 
-* ``volumetric: fbar``: the free energy is evaluated at F̄ = (Ĵ/J)^(1/3) F with
-  Ĵ = J̄ J_ϑ, where J_ϑ = exp(3α(ϑ − ϑ0)) is the thermal volume change and J̄, an extra
-  field of the state, an average of the mechanical volume change J/J_ϑ: on hexahedra
-  the cell mean (DG0, ∫_cell (J̄ − J/J_ϑ) r dV = 0: the mean-dilatation Q1/P0 element),
-  on tetrahedra, whose J is constant per cell already, the volume-weighted nodal average
-  (P1, the same equation with the vertex rule on the J̄ term).  Near-incompressibility
-  is then enforced once per cell of a hexahedral mesh, or once per node of a tetrahedral
-  one, instead of at every quadrature point, which removes the volumetric locking of
-  P1/Q1 displacement as ν -> 0.5.  Only the mechanical part is averaged: the thermal
+* ``volumetric: fbar``: the F-bar method.  The whole free energy, its shear part
+  included, is evaluated at F̄ = (Ĵ/J)^(1/3) F with Ĵ = J̄ J_ϑ, where J_ϑ is the law's
+  thermal volume change (:meth:`MaterialLaw.thermal_volume_change`, exp(3α(ϑ − ϑ0)) for
+  eq. 7) and J̄, an extra field of the state, an average of the mechanical volume change
+  J/J_ϑ: on hexahedra the cell mean (DG0, ∫_cell (J̄ − J/J_ϑ) r dV = 0), on tetrahedra,
+  whose J is constant per cell already, the volume-weighted nodal average (P1, the same
+  equation with the vertex rule on the J̄ term).  It is not the mean-dilatation Q1/P0
+  element, which evaluates only the volumetric energy at the mean dilatation and comes
+  from a three-field energy (that is ``volumetric: mixed``); the F-bar residual is not the
+  gradient of an energy and its tangent is not symmetric.  Near-incompressibility is
+  enforced once per cell of a hexahedral mesh, or once per node of a tetrahedral one,
+  instead of at every quadrature point, which removes the volumetric locking of P1/Q1
+  displacement as ν -> 0.5.  Only the mechanical part is averaged: the thermal
   expansion of a cell across which ϑ varies stays pointwise (averaging J itself would
   leave a thermal pressure 3ακ(ϑ − ϑ̄) within the cell that nothing balances when κ is
   large).  Homogeneous states (J/J_ϑ uniform) give F̄ = F: the F-bar solution is then
   exactly the standard one.  The momentum residual is the current-configuration virtual
-  work of σ̄ = σ(F̄) pulled back (F-bar method); its tangent, like every tangent here,
-  is ``ufl.derivative`` of the residual, so Newton stays exact.  The thermoelastic
-  heating is −ϑ ∂²Ψ/∂ϑ∂F̄ : dF̄/dt (derivative at fixed F̄).
+  work of σ̄ = σ(F̄) pulled back; its tangent, like every tangent here, is
+  ``ufl.derivative`` of the residual, so Newton stays exact.  The thermoelastic heating
+  is −ϑ ∂²Ψ/∂ϑ∂F̄ : dF̄/dt (derivative at fixed F̄).
 * ``volumetric: mixed``: the three-field (Hu–Washizu) energy Π = Ψ_μ(F) + Ψ_λ(Θ, ϑ) +
-  p (J − Θ) + Ψ_ϑ(ϑ) of :func:`constitutive.mixed_free_energy`, with the dilatation Θ
-  and the pressure p fields of the state, one degree below the P2/Q2 displacement
+  p (J − Θ) + Ψ_ϑ(ϑ) of the law (:func:`constitutive.mixed_free_energy`), with the
+  dilatation Θ and the pressure p fields of the state, one degree below the P2/Q2 displacement
   (Taylor–Hood).  The residual is the gradient of ∫ Π (momentum, ∫ ∂Π/∂Θ δΘ,
   ∫ (J − Θ) δp), so the tangent is symmetric; the pair is inf-sup stable and does not
   lock as ν -> 0.5.
@@ -57,10 +66,10 @@ import ufl
 
 from . import constitutive as cm
 from ..config import Physics
+from .materials import LawPart, Material, piecewise
 
-__all__ = ["Material", "Switches", "FBarFields", "MixedFields", "BDF2Rate", "bdf_coefficients",
-           "vertex_measure",
-           "heat_measures", "coupled_residual"]
+__all__ = ["Material", "LawPart", "Switches", "FBarFields", "MixedFields", "BDF2Rate",
+           "bdf_coefficients", "vertex_measure", "heat_measures", "coupled_residual"]
 
 #: Reference-cell volumes (basix reference cells) for the vertex rule.
 _REFERENCE_VOLUME = {"interval": 1.0, "triangle": 0.5, "tetrahedron": 1.0 / 6.0,
@@ -68,27 +77,6 @@ _REFERENCE_VOLUME = {"interval": 1.0, "triangle": 0.5, "tetrahedron": 1.0 / 6.0,
 #: The facet of each cell (for the vertex rule on facet measures).
 _FACET = {"tetrahedron": "triangle", "hexahedron": "quadrilateral", "triangle": "interval",
           "quadrilateral": "interval"}
-
-
-@dataclass(frozen=True)
-class Material:
-    """Material fields as UFL expressions (piecewise-constant functions or constants)."""
-    E: Any
-    nu: Any
-    rho: Any
-    c: Any
-    k0: Any
-    omega_b: Any
-    q_met: Any
-    alpha: Any
-    rho_b: Any
-    c_b: Any
-    theta_art: Any
-    theta0: Any  # reference temperature ϑ0 = ϑ_core, K
-
-    @property
-    def c_F(self):
-        return self.rho * self.c
 
 
 #: The physics switches of a scene are the residual's switches (one record, in config).
@@ -202,32 +190,42 @@ def vertex_measure(measure):
     return measure.reconstruct(metadata=md)
 
 
-def _stresses(F, J_theta_of, th, mat: Material, volumetric: str, fbar):
-    """(F_m, P_m, P): the gradient the energy sees, its stress, and the stress of the
-    momentum balance (standard: all F and P; F-bar: Ψ(F̄) and its pull to F; mixed: F,
-    and P = ∂Π/∂F of the three-field energy, with P_m the dilatation stress ∂Π/∂Θ)."""
-    lmbda, mu = cm.lame_parameters(mat.E, mat.nu)
+@dataclass(frozen=True)
+class _LawTerms:
+    """The law-dependent quantities of one :class:`LawPart`: its cell measure, J_ϑ, the
+    gradient the energy sees F_m, its stress P_m and the momentum stress P."""
+    part: LawPart
+    dx: Any
+    J_theta: Any
+    F_m: Any
+    P_m: Any
+    P: Any
+
+
+def _stresses(F, J_theta_of, th, part: LawPart, volumetric: str, fbar):
+    """:func:`constitutive.stresses` of the part's law with the volume fields of the
+    option (J̄ J_ϑ, with J_ϑ of the plain expression ``theta``, not of the variable ``th``:
+    ∂/∂ϑ (entropy, H_e) is then taken at fixed F̄)."""
+    if volumetric == "fbar" and fbar is None:
+        raise ValueError("volumetric = 'fbar' needs the J̄ field (fbar=FBarFields(...))")
+    if volumetric == "mixed" and not isinstance(fbar, MixedFields):
+        raise ValueError("volumetric = 'mixed' needs Θ and p (fbar=MixedFields(...))")
     if volumetric == "fbar":
-        if fbar is None:
-            raise ValueError("volumetric = 'fbar' needs the J̄ field (fbar=FBarFields(...))")
-        # Ĵ = J̄ J_ϑ, with J_ϑ of the plain expression ``theta``, not of the variable
-        # ``th``: ∂/∂ϑ (entropy, H_e) is then taken at fixed F̄.
-        J_hat = fbar.J_bar * J_theta_of
-        F_m = ufl.variable(cm.fbar(F, J_hat))
-        P_m = cm.piola_stress(F_m, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
-        return F_m, P_m, cm.fbar_stress(P_m, F, J_hat)  # in equilibrium: ∫ P : Grad δu = 0
+        return cm.stresses(part.law, F, th, part.params, "fbar", J_hat=fbar.J_bar * J_theta_of)
     if volumetric == "mixed":
-        if not isinstance(fbar, MixedFields):
-            raise ValueError("volumetric = 'mixed' needs Θ and p (fbar=MixedFields(...))")
-        Theta = ufl.variable(fbar.Theta)
-        Pi = cm.mixed_free_energy(F, Theta, fbar.scale * fbar.p, th, lmbda, mu, mat.alpha,
-                                  mat.c_F, mat.theta0)
-        return Theta, ufl.diff(Pi, Theta), ufl.diff(Pi, F)
-    if volumetric == "standard":
-        P = cm.piola_stress(F, th, lmbda, mu, mat.alpha, mat.c_F, mat.theta0)
-        return F, P, P
-    raise ValueError(f"volumetric formulation {volumetric!r} is not 'standard', 'fbar' or "
-                     "'mixed'")
+        return cm.stresses(part.law, F, th, part.params, "mixed", Theta=fbar.Theta,
+                           pressure=fbar.scale * fbar.p)
+    return cm.stresses(part.law, F, th, part.params, volumetric)
+
+
+def _law_terms(F, theta, th, mat: Material, dx, volumetric, fbar) -> list[_LawTerms]:
+    """:class:`_LawTerms` of each law of ``mat``."""
+    out = []
+    for part in mat.laws:
+        J_theta = part.law.thermal_volume_change(theta, part.params)
+        out.append(_LawTerms(part, part.measure(dx), J_theta,
+                             *_stresses(F, J_theta, th, part, volumetric, fbar)))
+    return out
 
 
 def _heat_sources(form, th, J, s, dx, mat: Material, sw: Switches, heating: dict):
@@ -244,59 +242,88 @@ def _heat_sources(form, th, J, s, dx, mat: Material, sw: Switches, heating: dict
     return form
 
 
-def _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat, volumetric, fbar,
-                   heating: dict):
+def _thermoelastic(form, u, u_n, theta_n, th, laws, s, dt, volumetric, fbar, heating: dict):
     """Add ∫ H_e s, the thermoelastic heating of the rate (F_m − F_m,n)/Δt (mixed: of the
     dilatation rate Θ̇, the only rate the temperature-dependent part of Π sees)."""
     bdf2 = isinstance(dt, BDF2Rate)
-    if volumetric == "mixed":  # F_m = Θ, P_m = ∂Π/∂Θ
-        H_e = -th * ufl.diff(P_m, th) * _rate(dt, fbar.Theta, fbar.Theta_n, fbar.Theta_nm1)
-    else:
-        F_n = ufl.Identity(len(u)) + ufl.grad(u_n)
-        if volumetric == "fbar":
-            J_theta_n = cm.thermal_volume_change(theta_n, mat.alpha, mat.theta0)
-            F_n = cm.fbar(F_n, fbar.J_bar_n * J_theta_n)
-        F_nm1 = ufl.Identity(len(u)) + ufl.grad(dt.u_nm1) if bdf2 else None
-        H_e = cm.thermoelastic_heating(P_m, th, _rate(dt, F_m, F_n, F_nm1))
-    heating["thermoelastic"] = -H_e
-    return form + H_e * s * dx
+    values = []
+    for t in laws:
+        if volumetric == "mixed":  # F_m = Θ, P_m = ∂Π/∂Θ
+            H_e = -th * ufl.diff(t.P_m, th) * _rate(dt, fbar.Theta, fbar.Theta_n,
+                                                    fbar.Theta_nm1)
+        else:
+            F_n = ufl.Identity(len(u)) + ufl.grad(u_n)
+            if volumetric == "fbar":
+                J_theta_n = t.part.law.thermal_volume_change(theta_n, t.part.params)
+                F_n = cm.fbar(F_n, fbar.J_bar_n * J_theta_n)
+            F_nm1 = ufl.Identity(len(u)) + ufl.grad(dt.u_nm1) if bdf2 else None
+            H_e = cm.thermoelastic_heating(t.P_m, th, _rate(dt, t.F_m, F_n, F_nm1))
+        values.append(-H_e)
+        form = form + H_e * s * t.dx
+    heating["thermoelastic"] = piecewise([t.part for t in laws], values)
+    return form
 
 
-def _momentum(form, P, v, dx, body_force, J_mech, fbar, volumetric: str, P_m=None, J=None):
+def _momentum(form, laws, v, dx, body_force, J, fbar, volumetric: str):
     """Add ∫ P : Grad δu − ∫ b · δu; with F-bar the J̄ equation (J̄ = an average of the
     mechanical volume change J/J_ϑ: cell mean or nodal); mixed: the Θ and p equations,
-    ∫ ∂Π/∂Θ δΘ = 0 and ∫ (J − Θ) δp = 0 (scaled as p̃)."""
-    form += ufl.inner(P, ufl.grad(v)) * dx
+    ∫ ∂Π/∂Θ δΘ = 0 and ∫ (J − Θ) δp = 0 (scaled as p̃).  The stress terms of each law
+    over its cells."""
+    for t in laws:
+        form += ufl.inner(t.P, ufl.grad(v)) * t.dx
     if body_force is not None:
         form -= ufl.inner(body_force, v) * dx
     if volumetric == "fbar":
         k = fbar.scale
-        form += k * fbar.J_bar * fbar.r * fbar.dx - k * J_mech * fbar.r * dx
+        form += k * fbar.J_bar * fbar.r * fbar.dx
+        for t in laws:
+            form -= k * (J / t.J_theta) * fbar.r * t.dx
     if volumetric == "mixed":
-        form += P_m * fbar.q_Theta * dx + fbar.scale * (J - fbar.Theta) * fbar.q_p * dx
+        for t in laws:
+            form += t.P_m * fbar.q_Theta * t.dx
+        form += fbar.scale * (J - fbar.Theta) * fbar.q_p * dx
     return form
 
 
-def heat_measures(dx, sw, layer_tags=None):
+def _conduction(form, th, theta_n, C, F, s, dt, dx, sw, layer_tags, laws):
+    """Add the capacity and conduction terms of each law over its cells, with the
+    quadrature of :func:`heat_measures`."""
+    for t in laws:
+        p = t.part.params
+        Q = cm.heat_flux(t.part.law, F, C, ufl.grad(th), p, pullback=sw.duhamel_pullback)
+        dx_h, dx_c = heat_measures(dx, sw, layer_tags, t.part.cells)
+        form += (_capacity(t.part.law.capacity(p), th, theta_n, dt) * s * dx_c
+                 - ufl.inner(Q, ufl.grad(s)) * dx_h)
+    return form
+
+
+def heat_measures(dx, sw, layer_tags=None, cells=None):
     """(dx_h, dx_c): the measures of the heat equation's conduction and supply terms and of
     its capacity term.
 
     Gauss quadrature ``dx``, the vertex rule (:func:`vertex_measure`) everywhere with
     ``heat_quadrature: vertex``, or in the cells of the ``vertex_layers`` only (their tags
     from ``layer_tags``, name -> cell tag of ``dx``'s subdomain data) and Gauss in the other
-    layers; the capacity by the vertex rule also wherever ``lumped_capacity`` is set."""
+    layers; the capacity by the vertex rule also wherever ``lumped_capacity`` is set.
+    ``cells``: the measures restricted to these cell tags (None: every cell)."""
     rule = vertex_measure(dx)
     named = tuple(getattr(sw, "vertex_layers", ()))
+    sub = (lambda m: m) if cells is None else (lambda m: m(tuple(cells)))  # noqa: E731
     if getattr(sw, "heat_quadrature", "gauss") == "vertex":
-        return rule, rule
+        return sub(rule), sub(rule)
     lumped = getattr(sw, "lumped_capacity", False)
     if not named:
-        return dx, (rule if lumped else dx)
+        return sub(dx), sub(rule if lumped else dx)
     if layer_tags is None:
         raise ValueError("physics.vertex_layers needs the layer tags of the cell measure")
-    gauss = tuple(tag for name, tag in layer_tags.items() if name not in named)
-    dx_h = rule(tuple(layer_tags[n] for n in named)) + dx(gauss) if gauss else rule
-    return dx_h, (rule if lumped else dx_h)
+    tags = [t for t in layer_tags.values() if cells is None or t in cells]
+    vertex = tuple(layer_tags[n] for n in named if layer_tags[n] in tags)
+    gauss = tuple(t for name, t in layer_tags.items() if name not in named and t in tags)
+    if not gauss:
+        dx_h = sub(rule)
+    else:
+        dx_h = rule(vertex) + dx(gauss) if vertex else dx(gauss)
+    return dx_h, (sub(rule) if lumped else dx_h)
 
 
 def _vertex_cooling(sw, layer_tags) -> bool:
@@ -337,8 +364,9 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     v, s
         Their test functions (None for a field that is not solved).
     mat, sw, dt, dx
-        Material coefficients, physics switches, time step (a constant: backward Euler;
-        a :class:`BDF2Rate`: BDF2), cell measure.
+        The material (its laws and where each acts, :class:`Material`), physics switches,
+        time step (a constant: backward Euler; a :class:`BDF2Rate`: BDF2), cell measure
+        (with the layer tags as subdomain data when the laws act on some cells each).
     ds_cool, h, theta_ext
         Cooled boundary measure (or None), film coefficient, ambient temperature.
     body_force, extra_supply, flux_data, ds_flux
@@ -361,24 +389,23 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     volumetric = getattr(sw, "volumetric", "standard")
     if volumetric == "fbar" and isinstance(dt, BDF2Rate):  # (mixed: Θ has its history)
         raise ValueError("BDF2 is not available with the F-bar option (J̄ has no history)")
-    J_theta = cm.thermal_volume_change(theta, mat.alpha, mat.theta0)
-    F_m, P_m, P = _stresses(F, J_theta, th, mat, volumetric, fbar)
+    laws = _law_terms(F, theta, th, mat, dx, volumetric, fbar)
     form = 0
     heating = {}  # volumetric terms of R_ϑ that may drive ϑ outside its data's range
     if v is not None:
-        form = _momentum(form, P, v, dx, body_force, J / J_theta, fbar, volumetric, P_m, J)
+        form = _momentum(form, laws, v, dx, body_force, J, fbar, volumetric)
     if s is not None:
-        Q = cm.duhamel_flux(ufl.grad(th), C, mat.k0, pullback=sw.duhamel_pullback)
-        dx_h, dx_c = heat_measures(dx, sw, layer_tags)
-        form += _capacity(mat.c_F, th, theta_n, dt) * s * dx_c - ufl.inner(Q, ufl.grad(s)) * dx_h
+        form = _conduction(form, th, theta_n, C, F, s, dt, dx, sw, layer_tags, laws)
+        dx_h, _ = heat_measures(dx, sw, layer_tags)
         form = _heat_sources(form, th, J, s, dx_h, mat, sw, heating)
         if extra_supply is not None:
             form -= extra_supply * s * dx
         if sw.thermoelastic_heating and sw.mechanics:
-            form = _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat,
-                                  volumetric, fbar, heating)
+            form = _thermoelastic(form, u, u_n, theta_n, th, laws, s, dt, volumetric, fbar,
+                                  heating)
         form = _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux,
                              _vertex_cooling(sw, layer_tags))
+    P = piecewise(mat.laws, [t.P for t in laws])
     return form, _diagnostics(F, J, C, P, volumetric, fbar, heating)
 
 
