@@ -198,6 +198,23 @@ def _scene_residual(physics=None, layers=None):
     return problem, out
 
 
+def _by_position(problem, r):
+    """The residual's owned rows keyed by (field, component, dof coordinates), gathered
+    and sorted: comparable between two problems whatever their mesh partitions."""
+    n_owned = len(r)
+    rows = []
+    for i, (name, dofs) in enumerate(sorted(problem._maps.items())):
+        V = problem._out[name].function_space
+        bs = V.dofmap.index_map_bs
+        x = np.repeat(V.tabulate_dof_coordinates(), bs, axis=0)
+        comp = np.tile(np.arange(bs), len(x) // bs)
+        keep = dofs < n_owned
+        rows.append(np.column_stack([np.full(keep.sum(), i), comp[keep],
+                                     np.round(x[keep], 10), r[dofs[keep]]]))
+    rows = np.concatenate(COMM.allgather(np.concatenate(rows)))
+    return rows[np.lexsort(rows[:, 4::-1].T)]
+
+
 @pytest.mark.parametrize("physics", [{}, {"volumetric": "fbar"},
                                      {"vertex_layers": ["stratum_corneum", "dermis"],
                                       "lumped_capacity": True}])
@@ -209,9 +226,10 @@ def test_a_law_per_layer_integrates_each_over_its_cells(physics):
     two, r2 = _scene_residual(physics, {i: {"material": "neo_hookean_copy"} for i in (1, 3)})
     assert len(one.material.laws) == 1 and len(two.material.laws) == 2
     assert two.material.laws[1].cells == (2, 4)
-    scale = COMM.allreduce(float(np.abs(r1).max()), op=MPI.MAX)
-    diff = COMM.allreduce(float(np.abs(r1 - r2).max()), op=MPI.MAX)
-    assert scale > 0 and diff <= 1e-12 * scale
+    a, b = _by_position(one, r1), _by_position(two, r2)
+    assert np.array_equal(a[:, :5], b[:, :5])  # the same rows
+    scale = float(np.abs(a[:, 5]).max())
+    assert scale > 0 and float(np.abs(a[:, 5] - b[:, 5]).max()) <= 1e-12 * scale
 
 
 def test_a_scene_with_the_test_law_in_the_dermis_has_an_exact_tangent():

@@ -18,8 +18,9 @@ Options of the discretisation (``physics`` in a config, see docs/stability.md):
   whose J is constant per cell already, the volume-weighted nodal average (P1, the same
   equation with the vertex rule on the J̄ term).  It is not the mean-dilatation Q1/P0
   element, which evaluates only the volumetric energy at the mean dilatation and comes
-  from a three-field energy (that is ``volumetric: mixed``); the F-bar residual is not the
-  gradient of an energy and its tangent is not symmetric.  Near-incompressibility is
+  from a three-field energy (``volumetric: mixed`` is a three-field element too, with
+  continuous Θ and p); the F-bar residual is not the gradient of an energy and its
+  tangent is not symmetric.  Near-incompressibility is
   enforced once per cell of a hexahedral mesh, or once per node of a tetrahedral one,
   instead of at every quadrature point, which removes the volumetric locking of P1/Q1
   displacement as ν -> 0.5.  Only the mechanical part is averaged: the thermal
