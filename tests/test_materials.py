@@ -91,6 +91,17 @@ def test_validate_refuses_an_unknown_law(tmp_path, capsys):
     assert "layers[2].material = 'nope'" in err and "neo_hookean" in err
 
 
+def test_a_scene_with_an_unknown_law_is_not_built():
+    from skin_fenicsx.app.scene import build_problem
+    from test_stability import small_scene
+
+    data = small_scene()
+    data["layers"] = [{"name": n} for n in PAPER_LAYERS]
+    data["layers"][3]["material"] = "nope"
+    with pytest.raises(ConfigError, match=r"layers\[3\]\.material = 'nope'.*neo_hookean"):
+        build_problem(config_from_dict(data), COMM)
+
+
 # ============================================================= closed forms
 @pytest.mark.parametrize("seed", range(3))
 @pytest.mark.parametrize("name", LAWS)
