@@ -19,29 +19,17 @@ from mpi4py import MPI
 from petsc4py import PETSc
 
 from .. import compat
-from ..config import Config, Indenter
+from ..config import Config
+from .boundaries import (Boundary, BoundaryContext, boundaries_from_config, indenter_depth,
+                         patch_temperature)
 from .damage import model_from_config, perfusion_factor, ufl_rate
-from .geometry import FACETS, Geometry
+from .geometry import Geometry
 from .weakform import (BDF2Rate, FBarFields, Material, MixedFields, bdf_coefficients,
                        coupled_residual, vertex_measure)
 
 __all__ = ["indenter_depth", "patch_temperature", "SkinProblem"]
 
 _MAT_KEYS = ("E", "nu", "rho", "c", "k0", "omega_b", "q_met", "alpha")
-
-
-def indenter_depth(ind: Indenter, t: float) -> float:
-    """Downward displacement of the patch at time t (mm, positive into the skin)."""
-    if t <= ind.t_press:
-        return ind.depth * t / ind.t_press
-    if t <= ind.t_release:
-        return ind.depth * (ind.t_release - t) / (ind.t_release - ind.t_press)
-    return 0.0
-
-
-def patch_temperature(ind: Indenter, t: float) -> float:
-    """Patch temperature (K): T_press in stage I (t <= t_press), T_release after."""
-    return ind.T_press if t <= ind.t_press + 1e-12 else ind.T_release
 
 
 @dataclass
@@ -54,9 +42,13 @@ class _Fields:
 
 
 class SkinProblem:
-    """Spaces, state, boundary conditions and forms of one scene."""
+    """Spaces, state, boundary conditions and forms of one scene.
 
-    def __init__(self, geometry: Geometry, cfg: Config):
+    ``boundaries``: the scene's boundary conditions (:mod:`skin_fenicsx.model.boundaries`;
+    None: :func:`~skin_fenicsx.model.boundaries.boundaries_from_config` of ``cfg``).
+    """
+
+    def __init__(self, geometry: Geometry, cfg: Config, boundaries: list | None = None):
         self.geometry, self.cfg = geometry, cfg
         mesh = geometry.mesh
         self.mesh = mesh
@@ -71,16 +63,11 @@ class SkinProblem:
         self.w_nm2 = fem.Function(self.W, name="state_nm2") if self.bdf2 else None
         self.t = 0.0
         self.dt = fem.Constant(mesh, PETSc.ScalarType(cfg.time.dt_initial))
-        self.depth = fem.Constant(mesh, PETSc.ScalarType(0.0))
-        self.T_patch = fem.Constant(mesh, PETSc.ScalarType(patch_temperature(cfg.indenter, 0.0)))
 
         self.material = self._material()
         q = cfg.solver.quadrature_degree
         self.dx, self.ds = geometry.dx(q), geometry.ds(q)
         self.u, self.theta, self.u_n, self.theta_n, v, s = self._split()
-
-        self.h = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.h))
-        self.T_ext = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.T_ext))
         self.rate = self._time_rate()
         self._collapse()
         # Arrhenius damage Ω at the ϑ nodes (damage.model), integrated by the DamageOutput
@@ -90,9 +77,9 @@ class SkinProblem:
         self.residual, self.diagnostics = coupled_residual(
             u=self.u, theta=self.theta, u_n=self.u_n, theta_n=self.theta_n, v=v, s=s,
             mat=self._damage_feedback(), dt=self.rate, dx=self.dx,
-            ds_cool=self.cooling_measure(),
-            h=self.h, theta_ext=self.T_ext, sw=self.switches, fbar=self._jbar,
+            sw=self.switches, fbar=self._jbar,
             layer_tags={n: geometry.layer_tag(n) for n in geometry.layer_names})
+        self.residual = self._attach_boundaries(boundaries, v, s)
         self.jacobian = ufl.derivative(self.residual, self.w, ufl.TrialFunction(self.W))
         self.bcs = self._boundary_conditions()
         self.initialise()
@@ -223,63 +210,76 @@ class SkinProblem:
         return BDF2Rate(fem.Constant(self.mesh, one), fem.Constant(self.mesh, 0.0 * one),
                         u_nm1, T_nm1)
 
+    # -------------------------------------------------------------- boundaries
+    def _attach_boundaries(self, boundaries, v, s):
+        """Compose the boundaries (their Dirichlet data built once), and return the
+        residual with their terms added."""
+        if boundaries is None:
+            boundaries = boundaries_from_config(self.cfg, self.mesh)
+        if not all(isinstance(b, Boundary) for b in boundaries):
+            raise TypeError(f"boundaries: not all are Boundary objects: {boundaries!r}")
+        self.boundaries = list(boundaries)
+        geo = self.geometry
+        self._boundary_ctx = BoundaryContext(
+            cfg=self.cfg, geometry=geo, u_space=self.fields.u_space,
+            T_space=self.fields.T_space, u=self.u, theta=self.theta, v=v, s=s, dx=self.dx,
+            ds=self.ds, layer_tags={n: geo.layer_tag(n) for n in geo.layer_names},
+            boundaries=tuple(self.boundaries))
+        residual = self.residual
+        for b in self.boundaries:
+            term = b.attach(self._boundary_ctx)
+            if term is not None:
+                residual = residual + term
+        return residual
+
+    def boundary(self, name: str) -> Boundary | None:
+        """The first boundary of that name (``contact``, ``cooling``, ...), or None."""
+        return next((b for b in self.boundaries if b.name == name), None)
+
+    def _boundary_conditions(self) -> list:
+        """The Dirichlet conditions in force at the problem's time, boundary by boundary."""
+        return [bc for b in self.boundaries for bc in b.in_force(self.t)]
+
     def cooling_measure(self):
-        """Newton cooling acts on the top face outside the indenter data, if enabled."""
-        b = self.cfg.boundary
-        if not (self.cfg.physics.temperature and b.cooling):
-            return None
-        lift = self.cfg.indenter.release == "lift"  # the patch cools once the contact ends
-        if b.top == "whole" and not lift:
-            return None
-        if b.top == "none" or lift:  # on the patch's data rows in stage I: no effect
-            return self.ds((FACETS["patch"], FACETS["top_free"]))
-        return self.ds(FACETS["top_free"])
+        """The measure of the Newton cooling boundary's facets (None: no cooling)."""
+        cooling = self.boundary("cooling")
+        return None if cooling is None else cooling.measure(self._boundary_ctx)
 
     def _dofs(self, space, component, facet_name):
-        fdim = self.mesh.topology.dim - 1
-        facets = self.geometry.facets(facet_name)
-        sub = space if component is None else space.sub(component)
-        return fem.locate_dofs_topological(sub, fdim, facets), sub
+        return self._boundary_ctx.dofs(space, component, facet_name)
 
-    def _top_facets(self):
-        """Facets where the indenter's data act, by ``boundary.top``."""
-        top = self.cfg.boundary.top
-        if top == "patch":
-            return ["patch"]
-        return ["patch", "top_free"] if top == "whole" else []
+    def data_derivatives(self, name: str) -> list:
+        """[(DirichletBC, ∂g/∂p)] of every boundary's data in force that depends on the
+        config parameter ``name``, at the problem's time."""
+        return [pair for b in self.boundaries for pair in b.data_derivative(name, self.t)]
 
-    def _boundary_conditions(self):
-        bcs = []
-        Vu, VT = self.fields.u_space, self.fields.T_space
-        bnd = self.cfg.boundary
-        zero = PETSc.ScalarType(0.0)
-        top = self._top_facets()
-        if Vu is not None:
-            fixed = [("bottom", (0, 1, 2) if bnd.bottom == "fixed" else (2,)),
-                     ("symmetry_x", (0,)), ("symmetry_y", (1,))]
-            if bnd.lateral == "confined":
-                fixed += [("lateral_x", (0, 1)), ("lateral_y", (0, 1))]
-            for facet_name, comps in fixed:
-                for c in comps:
-                    dofs, sub = self._dofs(Vu, c, facet_name)
-                    bcs.append(fem.dirichletbc(zero, dofs, sub))
-            self._uz = fem.Constant(self.mesh, zero)
-            self._uz_bcs = []  # the indenter's u_z data (sensitivity to its depth)
-            for facet_name in top:
-                dofs, sub = self._dofs(Vu, 2, facet_name)
-                self._uz_bcs.append(fem.dirichletbc(self._uz, dofs, sub))
-            bcs += self._uz_bcs
-        if VT is not None:
-            if bnd.bottom_temperature == "core":
-                self._T_bottom = fem.Constant(self.mesh, PETSc.ScalarType(self.cfg.T_core))
-                dofs, _ = self._dofs(VT, None, "bottom")
-                bcs.append(fem.dirichletbc(self._T_bottom, dofs, VT))
-            self._contact_bcs = []
-            for facet_name in top:
-                dofs, _ = self._dofs(VT, None, facet_name)
-                self._contact_bcs.append(fem.dirichletbc(self.T_patch, dofs, VT))
-            bcs += self._contact_bcs
-        return bcs
+    def parameter_constant(self, name: str):
+        """The fem.Constant of a boundary term's config parameter (``surface.h``, ...), or
+        None when no boundary term has it."""
+        for b in self.boundaries:
+            if name in b.constants():
+                return b.constants()[name]
+        return None
+
+    @property
+    def h(self):
+        """Newton cooling's film coefficient (a Constant; None without cooling)."""
+        return self.parameter_constant("surface.h")
+
+    @property
+    def T_ext(self):
+        """Newton cooling's ambient temperature (a Constant; None without cooling)."""
+        return self.parameter_constant("surface.T_ext")
+
+    @property
+    def T_patch(self):
+        """The indenter's patch temperature (a Constant of the contact boundary)."""
+        return self.boundary("contact").T_patch
+
+    @property
+    def depth(self):
+        """The indenter's depth (mm, a Constant of the contact boundary)."""
+        return self.boundary("contact").depth
 
     # ------------------------------------------------------------------- state
     def initialise(self):
@@ -350,14 +350,10 @@ class SkinProblem:
         if self.bdf2:
             a0, a2, order = bdf_coefficients(dt, dt_prev)
             self.rate.a0.value, self.rate.a2.value = a0, a2
-        self.depth.value = indenter_depth(self.cfg.indenter, t)
-        if self.fields.u_space is not None:
-            self._uz.value = -indenter_depth(self.cfg.indenter, t)
-        self.T_patch.value = patch_temperature(self.cfg.indenter, t)
-        if self.cfg.indenter.release == "lift" and t > self.cfg.indenter.t_press + 1e-12:
-            # the contact has ended: its ϑ data leave the list the solver holds (in place)
-            self.bcs[:] = [bc for bc in self.bcs
-                           if all(bc is not c for c in self._contact_bcs)]
+        for b in self.boundaries:
+            b.set_time(t)
+        # the conditions in force (a lifted contact's leave): the list the solver holds
+        self.bcs[:] = self._boundary_conditions()
         return order
 
     def predict(self, dt: float, dt_prev: float | None):
@@ -453,22 +449,18 @@ class SkinProblem:
     def punch_force(self) -> float | None:
         """Force (N) the indenter exerts on the quarter block, positive when it presses.
 
-        The reaction at the prescribed u_z dofs of the indenter's facets: minus the sum of
+        The reaction at the dofs the boundaries name (:meth:`Boundary.force_dofs`: the
+        contact's prescribed u_z dofs on the indenter's facets): minus the sum of
         their rows of the residual, assembled at the current state without boundary
         conditions.  Collective; None when the scene solves no mechanics or prescribes
         nothing on the top.  The whole punch carries four times this (quarter symmetry).
         """
-        Vu, names = self.fields.u_space, self._top_facets()
-        if Vu is None or not names:
+        owned = [d for d in (b.force_dofs() for b in self.boundaries) if d is not None]
+        if not owned:
             return None
         if getattr(self, "_force", None) is None:
             import dolfinx.fem.petsc as fem_petsc
 
-            owned = []
-            for name in names:
-                dofs, sub = self._dofs(Vu, 2, name)
-                idx, n_owned = fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub).dof_indices()
-                owned.append(idx[:n_owned])
             form = fem.form(self.residual)
             self._force = (form, np.unique(np.concatenate(owned)),
                            fem_petsc.create_vector(form), fem_petsc.assemble_vector)

@@ -60,7 +60,7 @@ from ..config import Physics
 
 __all__ = ["Material", "Switches", "FBarFields", "MixedFields", "BDF2Rate", "bdf_coefficients",
            "vertex_measure",
-           "heat_measures", "coupled_residual"]
+           "heat_measures", "cooling_term", "coupled_residual"]
 
 #: Reference-cell volumes (basix reference cells) for the vertex rule.
 _REFERENCE_VOLUME = {"interval": 1.0, "triangle": 0.5, "tetrahedron": 1.0 / 6.0,
@@ -308,23 +308,29 @@ def _vertex_cooling(sw, layer_tags) -> bool:
     return bool(named) and layer_tags is not None and next(iter(layer_tags)) in named
 
 
-def _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux,
-                  vertex: bool = False):
-    """Add Newton cooling on ``ds_cool`` (with the area ratio, by the vertex rule if
-    ``vertex``) and a given flux."""
+def cooling_term(theta, u, s, sw, ds_cool, h, theta_ext, layer_tags=None):
+    """∫ h a (ϑ − ϑ_ext) δϑ dA on ``ds_cool``: Newton cooling, with the area ratio a of
+    ``sw.area_ratio`` when ``sw.mechanics`` (1 otherwise), by the vertex rule where the top
+    layer's heat equation takes it (:func:`_vertex_cooling`)."""
+    _, J, C = cm.kinematics(u)
+    N = ufl.FacetNormal(ds_cool.ufl_domain())
+    if _vertex_cooling(sw, layer_tags):
+        ds_cool = vertex_measure(ds_cool)
+    ratio = cm.area_ratio(J, C, N, sw.area_ratio if sw.mechanics else "none")
+    return cm.newton_cooling_flux(theta, h, theta_ext, ratio) * s * ds_cool
+
+
+def _surface_heat(form, th, u, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux, layer_tags):
+    """Add Newton cooling on ``ds_cool`` (:func:`cooling_term`) and a given flux."""
     if ds_cool is not None:
-        N = ufl.FacetNormal(ds_cool.ufl_domain())
-        if vertex:
-            ds_cool = vertex_measure(ds_cool)
-        ratio = cm.area_ratio(J, C, N, sw.area_ratio if sw.mechanics else "none")
-        form += cm.newton_cooling_flux(th, h, theta_ext, ratio) * s * ds_cool
+        form += cooling_term(th, u, s, sw, ds_cool, h, theta_ext, layer_tags)
     if flux_data is not None:
         form += flux_data * s * ds_flux
     return form
 
 
-def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_cool,
-                     h, theta_ext, sw: Switches, body_force=None, extra_supply=None,
+def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, sw: Switches,
+                     ds_cool=None, h=None, theta_ext=None, body_force=None, extra_supply=None,
                      flux_data=None, ds_flux=None, fbar: FBarFields | None = None,
                      layer_tags: dict | None = None):
     """The residual form R_u + R_ϑ (+ R_J̄ with the F-bar option).
@@ -340,7 +346,9 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
         Material coefficients, physics switches, time step (a constant: backward Euler;
         a :class:`BDF2Rate`: BDF2), cell measure.
     ds_cool, h, theta_ext
-        Cooled boundary measure (or None), film coefficient, ambient temperature.
+        Cooled boundary measure (or None: no cooling term; the scenes add theirs as a
+        boundary, :mod:`skin_fenicsx.model.boundaries.cooling`), film coefficient, ambient
+        temperature.
     body_force, extra_supply, flux_data, ds_flux
         Manufactured-solution data: body force, heat supply per reference volume,
         outward referential flux on ``ds_flux``.
@@ -377,8 +385,8 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
         if sw.thermoelastic_heating and sw.mechanics:
             form = _thermoelastic(form, u, u_n, theta_n, th, F_m, P_m, s, dt, dx, mat,
                                   volumetric, fbar, heating)
-        form = _surface_heat(form, th, J, C, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux,
-                             _vertex_cooling(sw, layer_tags))
+        form = _surface_heat(form, th, u, s, sw, ds_cool, h, theta_ext, flux_data, ds_flux,
+                             layer_tags)
     return form, _diagnostics(F, J, C, P, volumetric, fbar, heating)
 
 

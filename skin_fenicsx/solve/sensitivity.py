@@ -43,7 +43,6 @@ from ..config import Config
 from ..output.observers import Observer, probe_labels, probe_points
 from ..output.writers import write_csv
 from ..output.points import PointEvaluator
-from ..model.problem import indenter_depth
 from .sensitivity_damage import DAMAGE_PARAMETERS, OmegaSensitivity
 
 __all__ = ["SensitivityOutput", "parameter_kind"]
@@ -125,8 +124,9 @@ class SensitivityOutput(Observer):
             d.x.array[cells] = field.x.array[cells]
             d.x.scatter_forward()
             return _form(ufl.derivative(res, field, d))
-        const = {"surface.h": p.h, "surface.T_ext": p.T_ext,
-                 "blood.T_art": p.material.theta_art}[name]
+        const = p.material.theta_art if name == "blood.T_art" else p.parameter_constant(name)
+        if const is None:  # no boundary term has it (surface.h without cooling)
+            return None
         copy = fem.Function(p.V0)
         copy.x.array[:] = float(const.value)
         scale = fem.Function(p.V0)
@@ -162,20 +162,13 @@ class SensitivityOutput(Observer):
             np.zeros(0, dtype=np.int32)
 
     def _boundary_values(self, name, idx) -> np.ndarray:
-        """∂g/∂p on the Dirichlet dofs ``idx`` (zero but for the indenter's data)."""
-        p = self.problem
+        """p ∂g/∂p on the Dirichlet dofs ``idx``: the boundaries' data that depend on the
+        parameter (:meth:`SkinProblem.data_derivatives`; the indenter's ϑ and u_z), zero
+        on the others."""
         vals = np.zeros(len(idx))
-        own = {"indenter.T_press": getattr(p, "_contact_bcs", []),
-               "indenter.depth": getattr(p, "_uz_bcs", [])}.get(name, [])
-        active = [bc for bc in own if any(bc is b for b in p.bcs)]
-        if active:
-            ind = self.cfg.indenter
-            if name == "indenter.T_press":
-                g = self._scale(name) if p.t <= ind.t_press + 1e-12 else 0.0
-            else:
-                g = -indenter_depth(ind, p.t)  # u_z = −depth(t): p ∂g/∂p = g
-            sel = np.concatenate([bc.dof_indices()[0] for bc in active])
-            vals[np.isin(idx, sel)] = g
+        scale = self._scale(name) if parameter_kind(name) == "boundary" else 0.0
+        for bc, dg in self.problem.data_derivatives(name):
+            vals[np.isin(idx, bc.dof_indices()[0])] = scale * dg
         return vals
 
     def _find(self, array) -> dict | None:
