@@ -216,8 +216,7 @@ def test_punch_force_balances_the_bottom_reaction(shared_tmp):
     stepper.run(0.0, cfg.time.dt_initial)
     newton.destroy()
     force = problem.punch_force()
-    dofs, sub = problem._dofs(problem.fields.u_space, 2, "bottom")
-    idx, n = fem.dirichletbc(PETSc.ScalarType(0.0), dofs, sub).dof_indices()
+    idx, n = problem.boundary("bottom").support[2].dof_indices()  # u_z = 0
     b = fem_petsc.assemble_vector(fem.form(problem.residual))
     b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
     bottom = MPI.COMM_WORLD.allreduce(float(np.sum(b.array_r[idx[:n]])), op=MPI.SUM)

@@ -29,13 +29,16 @@ class Bottom(Boundary):
                              f"{list(_TEMPERATURE)}")
         self.components, self.temperature = _SUPPORT[support], temperature
         self.T_bottom = fem.Constant(mesh, PETSc.ScalarType(T_core))
+        self.support: dict = {}  # component -> its DirichletBC (built by dirichlet)
 
     def dirichlet(self, ctx: BoundaryContext) -> list:
+        self.support = {}
         out = []
         if ctx.u_space is not None:
             zero = PETSc.ScalarType(0.0)
             for c in self.components:
-                out += ctx.dirichlet(zero, ctx.u_space, c, ("bottom",))
+                self.support[c], = ctx.dirichlet(zero, ctx.u_space, c, ("bottom",))
+                out.append(self.support[c])
         if ctx.T_space is not None and self.temperature == "core":
             out += ctx.dirichlet(self.T_bottom, ctx.T_space, None, ("bottom",))
         return out
