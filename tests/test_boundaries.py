@@ -259,3 +259,51 @@ def test_the_scene_boundaries_facets_and_data():
     assert sum(len(b.bcs) for b in p.boundaries) == len(p.bcs)
     assert float(p.boundary("bottom").T_bottom.value) == cfg.T_core
     assert FACETS["patch"] in np.unique(p.geometry.facet_tags.values)
+
+
+# ---------------------------------------------------------- the sensitivities
+def _shifted(data, name, delta):
+    """``data`` with the indenter parameter ``name`` moved: T_press by ``delta`` K, depth
+    by the factor 1 + ``delta``."""
+    from copy import deepcopy
+
+    out = deepcopy(data)
+    out.pop("sensitivity")
+    key = name.split(".")[1]
+    ind = out.setdefault("indenter", {})
+    ind[key] = ind[key] + delta if key == "T_press" else ind[key] * (1 + delta)
+    return out
+
+
+@pytest.mark.parametrize("case", ["coupled", "lift"])
+def test_the_contact_data_sensitivities_equal_central_differences(shared_tmp, case):
+    """indenter.T_press (K per K) and indenter.depth (p ∂/∂p) through the contact's
+    data_derivative: the coupled demo in stage I; heat only with the contact lifted at
+    t_press = 0.5 s before the end (the data gone, the history carries the sensitivity)."""
+    from test_sensitivity import _read, _run, _scene
+
+    from skin_fenicsx.app.scene import run_scene
+    from skin_fenicsx.config import config_from_dict
+
+    if case == "coupled":
+        params = ["indenter.T_press", "indenter.depth"]
+        data = _scene(params=params)
+    else:
+        params = ["indenter.T_press"]
+        data = _scene(params=params, physics={"mechanics": False},
+                      indenter={"release": "lift", "t_press": 0.5})
+    run_scene(config_from_dict(data), shared_tmp / "s", quiet=True)
+    deltas = {"indenter.T_press": 1e-2, "indenter.depth": 1e-3}
+    probes = lambda d, out: np.asarray(_run(d, out)[:4], dtype=float)  # noqa: E731
+    fd = {n: (probes(_shifted(data, n, deltas[n]), shared_tmp / f"{n}+")
+              - probes(_shifted(data, n, -deltas[n]), shared_tmp / f"{n}-")) / (2 * deltas[n])
+          for n in params}
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    head, rows = _read(shared_tmp / "s" / "sensitivity.csv")
+    labels = ["stratum_corneum", "viable_epidermis", "dermis", "subcutaneous_fat"]
+    for name in params:
+        got = np.array([rows[-1, head.index(f"{lab}:{name}")] for lab in labels])
+        scale = np.abs(fd[name]).max()
+        assert scale > 1e-3, (name, fd[name])
+        assert np.all(np.abs(got - fd[name]) <= 1e-4 * scale), (name, got, fd[name])
