@@ -17,7 +17,7 @@ from petsc4py import PETSc
 from conftest import CONFIGS, coarse
 from skin_fenicsx.config import load_config
 from skin_fenicsx.model.boundaries import Boundary, boundaries_from_config
-from skin_fenicsx.model.geometry import FACETS, block_spec_from_config, create_geometry
+from skin_fenicsx.model.geometry import block_spec_from_config, create_geometry
 from skin_fenicsx.model.problem import SkinProblem
 from skin_fenicsx.model.weakform import coupled_residual
 from skin_fenicsx.solve.newton import NewtonSolver
@@ -204,7 +204,7 @@ def test_the_cooling_boundary_adds_the_term_coupled_residual_would():
     p = SkinProblem(create_geometry(block_spec_from_config(cfg)), cfg)
     p.set_time(1.0, 0.5)
     rng = np.random.default_rng(1 + MPI.COMM_WORLD.rank)
-    p.w.x.array[:] += 1e-2 * rng.standard_normal(len(p.w.x.array))
+    p.w.x.array[:] += 1e-4 * rng.standard_normal(len(p.w.x.array))  # no cell inverts
     p.w.x.scatter_forward()
     v, s = ufl.TestFunctions(p.W)
     geo = p.geometry
@@ -250,7 +250,7 @@ def test_the_sensitivity_accessor_returns_the_contact_and_depth_data():
 
 def test_the_scene_boundaries_facets_and_data():
     """The composed list of the demo: bottom (u = 0, ϑ_core), sides, contact, cooling;
-    the Dirichlet data sit on the facets FACETS names."""
+    the Dirichlet data sit on the facets named."""
     cfg = coarse(load_config(CONFIGS / "demo.yaml"))
     p = SkinProblem(create_geometry(block_spec_from_config(cfg)), cfg)
     assert [b.name for b in p.boundaries] == ["bottom", "sides", "contact", "cooling"]
@@ -258,7 +258,10 @@ def test_the_scene_boundaries_facets_and_data():
     assert len(p.boundary("sides").bcs) == 2 + 4  # symmetry planes, confined sides
     assert sum(len(b.bcs) for b in p.boundaries) == len(p.bcs)
     assert float(p.boundary("bottom").T_bottom.value) == cfg.T_core
-    assert FACETS["patch"] in np.unique(p.geometry.facet_tags.values)
+    # the contact's data: the nodes of the patch, (patch_cells + 1)² of them
+    (bc,) = p.boundary("contact").T_bcs
+    n = MPI.COMM_WORLD.allreduce(int(bc.dof_indices()[1]), op=MPI.SUM)
+    assert n == (cfg.mesh.patch_cells + 1) ** 2
 
 
 # ---------------------------------------------------------- the sensitivities
