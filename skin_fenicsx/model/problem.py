@@ -249,9 +249,10 @@ class SkinProblem:
         return self._boundary_ctx.dofs(space, component, facet_name)
 
     def data_derivatives(self, name: str) -> list:
-        """[(DirichletBC, ∂g/∂p)] of every boundary's data in force that depends on the
-        config parameter ``name``, at the problem's time."""
-        return [pair for b in self.boundaries for pair in b.data_derivative(name, self.t)]
+        """[(DirichletBC, ∂g/∂p)] of every boundary's data in force (in ``bcs``) that
+        depends on the config parameter ``name``, at the problem's time."""
+        return [(bc, dg) for b in self.boundaries for bc, dg in b.data_derivative(name, self.t)
+                if any(bc is c for c in self.bcs)]
 
     def parameter_constant(self, name: str):
         """The fem.Constant of a boundary term's config parameter (``surface.h``, ...), or
