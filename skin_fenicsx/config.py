@@ -34,6 +34,7 @@ __all__ = [
     "SENSITIVITY_GLOBAL", "OutputSpec", "Config", "load_config", "config_from_dict",
     "KELVIN", "PAPER_LAYERS", "PAPER_CELLS", "OTHER_LAYER_CELLS", "Check", "param",
     "temperature", "config_keys", "key_kind", "RULES", "CELSIUS", "load_yaml", "known_risks",
+    "unit_warnings",
 ]
 
 KELVIN = 273.15
@@ -957,14 +958,28 @@ def _lattice_mesh(c: SimpleNamespace) -> bool:
     return m.file is None and (m.cell_type == "hexahedron" or m.tetrahedra == "kuhn")
 
 
-def _estimated_dofs(c: SimpleNamespace) -> int:
-    """Dofs of a box-grid scene, estimated: nodes of the lattice (the y edge taken as
-    the x edge) times the fields per node."""
-    m, f = c.mesh, 2 ** c.mesh.refine
-    plane = (m.patch_cells + m.outer_cells) * f + 1
-    depth = sum(layer.cells for layer in c.layers) * f + 1
-    per_node = 3 * bool(c.physics.mechanics) + bool(c.physics.temperature)
-    return plane * plane * depth * per_node
+def _estimated_dofs(c) -> int:
+    """Dofs of a box-grid scene (a :class:`Config` or the tree of the rules), estimated
+    from the lattice of its nodes (the y edge taken as the x edge): fields of degree d have
+    a node at every 1/d of a cell; u (3 per node, of degree 2 with the mixed option), ϑ,
+    the Θ and p of the mixed option (degree 1) and the J̄ of F-bar (one per hexahedron, a
+    node field on tetrahedra).  Exact for hexahedra and Kuhn tetrahedra; for extruded
+    tetrahedra (an unstructured top) an estimate of the same node density."""
+    m, f, ph = c.mesh, 2 ** c.mesh.refine, c.physics
+    plane = (m.patch_cells + m.outer_cells) * f
+    depth = sum(layer.cells for layer in c.layers) * f
+
+    def nodes(d: int) -> int:
+        return (plane * d + 1) ** 2 * (depth * d + 1)
+
+    mixed = ph.mechanics and ph.volumetric == "mixed"
+    out = 3 * nodes(2 if mixed else m.degree) if ph.mechanics else 0
+    out += nodes(m.degree) if ph.temperature else 0
+    if mixed:
+        out += 2 * nodes(1)
+    elif ph.mechanics and ph.volumetric == "fbar":
+        out += plane * plane * depth if m.cell_type == "hexahedron" else nodes(1)
+    return out
 
 
 def _solver_compatible(c: SimpleNamespace):
@@ -1116,6 +1131,26 @@ def config_from_dict(data: Any, source: str = "<dict>") -> Config:
     return _build(tree)
 
 
+def _refuse_duplicate_keys(path: Path, node, where: str = "") -> None:
+    """Raise :class:`ConfigError` for a key given twice in one mapping of the composed YAML
+    ``node`` (at any depth), naming the key path and both lines."""
+    if isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _refuse_duplicate_keys(path, item, f"{where}[{i}]")
+    if not isinstance(node, yaml.MappingNode):
+        return
+    seen: dict = {}
+    for key, value in node.value:
+        name = key.value if isinstance(key, yaml.ScalarNode) else str(key.value)
+        sub = f"{where}.{name}" if where else name
+        line = key.start_mark.line + 1
+        if (key.tag, name) in seen:
+            raise ConfigError(f"{path}: {sub} is given twice, at line {seen[key.tag, name]} "
+                              f"and at line {line}; give each key once")
+        seen[key.tag, name] = line
+        _refuse_duplicate_keys(path, value, sub)
+
+
 def load_yaml(path: str | Path) -> dict:
     """The parsed YAML tree of a scene file.
 
@@ -1132,7 +1167,8 @@ def load_yaml(path: str | Path) -> dict:
     Raises
     ------
     ConfigError
-        If the file is missing, unreadable, malformed or not a mapping.
+        If the file is missing, unreadable, malformed or not a mapping, or gives a key
+        twice in one mapping (at any depth: the error names the key path and both lines).
     """
     path = Path(path)
     if not path.is_file():
@@ -1142,6 +1178,7 @@ def load_yaml(path: str | Path) -> dict:
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read config file ({exc.strerror})") from None
     try:
+        _refuse_duplicate_keys(path, yaml.compose(text, Loader=yaml.SafeLoader))
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
@@ -1174,8 +1211,39 @@ def load_config(path: str | Path) -> Config:
     return config_from_dict(load_yaml(path), source=str(path))
 
 
+#: (key, unit of the project, the test of a value that looks like another unit, that unit,
+#: the factor from it to the project's unit): tissue values in SI (kg/m³, J/(kg K), Pa)
+#: are 10⁹, 10⁻³ and 10⁶ times those in kg/mm³, N mm/(kg K) and N/mm².  N/(s K) is
+#: W/(m K): k0 has the same number in SI, so only values no tissue has are flagged.
+_MAGNITUDES = (
+    ("rho", "kg/mm³", lambda v: v > 1e-3, "kg/m³", 1e-9),
+    ("c", "N mm/(kg K)", lambda v: v < 1e5, "J/(kg K)", 1e3),
+    ("E", "N/mm²", lambda v: v > 1e4, "Pa", 1e-6),
+    ("k0", "N/(s K)", lambda v: not 0.01 <= v <= 10.0, "W/(m K)", 1.0),
+)
+
+
+def unit_warnings(cfg: Config) -> list[str]:
+    """Warnings for material values whose magnitude looks like SI rather than the
+    project's units (mm, N, s, K): ρ = 1190 instead of 1.19e-6 kg/mm³."""
+    out = []
+    records = [(f"layers.{layer.name}", layer) for layer in cfg.layers] + [("blood", cfg.blood)]
+    for where, rec in records:
+        for key, unit, odd, other, factor in _MAGNITUDES:
+            if not hasattr(rec, key) or not odd(getattr(rec, key)):  # blood: rho and c only
+                continue
+            value = getattr(rec, key)
+            out.append(f"{where}.{key} = {value:g} {unit} looks like a value in {other}; "
+                       f"in {unit} that is {value * factor:.4g} (× {factor:g})"
+                       if factor != 1.0 else
+                       f"{where}.{key} = {value:g} {unit} lies outside 0.01-10 {unit}, where "
+                       f"tissues lie; {unit} is W/(m K), so an SI value needs no conversion")
+    return out
+
+
 def known_risks(cfg: Config) -> list[str]:
-    """Warnings for combinations that docs/stability.md records as failing or wrong.
+    """Warnings: material values that look like SI units (:func:`unit_warnings`), then
+    combinations that docs/stability.md records as failing or wrong.
 
     Valid configs all the same: these are measured limits, not rules.
 
@@ -1189,7 +1257,7 @@ def known_risks(cfg: Config) -> list[str]:
     list of str
         One sentence per risk, naming the keys (empty: none known).
     """
-    p, out = cfg.physics, []
+    p, out = cfg.physics, unit_warnings(cfg)
     nu_max = max(layer.nu for layer in cfg.layers)
     pressed = p.mechanics and cfg.indenter.depth > 0
     if pressed and p.volumetric == "fbar" and nu_max >= 0.4999:

@@ -151,7 +151,7 @@ def test_config_reference_is_up_to_date():
 @pytest.mark.parametrize("command", ["run", "validate"])
 def test_cli_reports_bad_config_without_traceback_or_output(tmp_path, command):
     path = tmp_path / "bad.yaml"
-    path.write_text(GOOD + "\ntime: {dt_max: -1}\n")  # a later duplicate key wins in YAML
+    path.write_text(GOOD.replace("time: {t_end: 50.0, dt_max: 0.5}", "time: {dt_max: -1}"))
     out = tmp_path / "out"
     args = [sys.executable, "-m", "skin_fenicsx", command, str(path)]
     if command == "run":
@@ -210,3 +210,88 @@ def test_shipped_configs_carry_no_known_risk():
 
     for path in sorted(CONFIGS.glob("*.yaml")):
         assert known_risks(load_config(path)) == [], path
+
+
+# ------------------------------------------------------------------ duplicate keys
+@pytest.mark.parametrize("text, key, lines", [
+    ("name: x\nindenter: {depth: 3}\ntime: {dt_max: 1}\nindenter: {depth: 4}\n",
+     "indenter", (2, 4)),
+    ("indenter:\n  depth: 3\n  t_press: 10\n  depth: 4\n", "indenter.depth", (2, 4)),
+    ("layers:\n  - {name: dermis}\n  - name: subcutaneous_fat\n    cells: 2\n"
+     "    cells: 3\n", "layers[1].cells", (4, 5)),
+    ("time: {dt_max: 1, dt_max: 2}\n", "time.dt_max", (1, 1)),
+])
+def test_a_key_given_twice_names_the_key_and_both_lines(tmp_path, text, key, lines):
+    path = tmp_path / "twice.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError) as exc:
+        load_config(path)
+    msg = str(exc.value)
+    assert msg.startswith(f"{path}: {key} is given twice"), msg
+    assert f"at line {lines[0]} and at line {lines[1]}" in msg, msg
+
+
+def test_the_same_name_in_different_mappings_is_no_duplicate(tmp_path):
+    path = tmp_path / "ok.yaml"
+    path.write_text("layers:\n  - {name: dermis, cells: 2}\n  - {name: subcutaneous_fat, "
+                    "cells: 3}\nblood: {rho: 1.06e-6, c: 3.77e6}\nsurface: {h: 0.008}\n")
+    cfg = load_config(path)
+    assert [la.cells for la in cfg.layers] == [2, 3]
+
+
+def test_shipped_configs_and_studies_have_no_duplicate_key():
+    from skin_fenicsx.config import load_yaml
+
+    files = sorted(CONFIGS.rglob("*.yaml"))
+    assert len(files) > 10
+    for path in files:
+        assert isinstance(load_yaml(path), dict), path
+
+
+# ------------------------------------------------------------------- defaults once
+def _config_key_names() -> set:
+    import skin_fenicsx.config as C
+
+    return {f.name for cls in vars(C).values()
+            if isinstance(cls, type) and is_dataclass(cls) and cls.__module__ == C.__name__
+            for f in config_keys(cls)}
+
+
+def _fallbacks(path, names: set, root=ROOT) -> list:
+    """getattr(x, "<config key>", default) anywhere in ``path``, and .get("<config key>",
+    default) in the modules that only see config records (model/, solve/)."""
+    import ast
+
+    records = path.parent.name in ("model", "solve")
+    out = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, ast.Call):
+            continue
+        f, args = node.func, node.args
+        key = None
+        if isinstance(f, ast.Name) and f.id == "getattr" and len(args) == 3:
+            key = args[1]
+        elif records and isinstance(f, ast.Attribute) and f.attr == "get" and len(args) == 2:
+            key = args[0]
+        if isinstance(key, ast.Constant) and key.value in names:
+            out.append(f"{path.relative_to(root)}:{node.lineno} {key.value}")
+    return out
+
+
+def test_no_config_default_is_stated_outside_the_declarations():
+    """A config value is read from its record, which always has it: no fallback default
+    outside skin_fenicsx/config.py (where the one default is declared)."""
+    names = _config_key_names()
+    assert {"domain_fraction", "heat_quadrature", "tol_T", "mumps_ooc"} <= names
+    found = [hit for path in sorted((ROOT / "skin_fenicsx").rglob("*.py"))
+             if path.name != "config.py" for hit in _fallbacks(path, names)]
+    assert not found, "fallback defaults of config keys: " + "; ".join(found)
+
+
+def test_the_fallback_check_sees_one(tmp_path):
+    f = tmp_path / "solve" / "m.py"
+    f.parent.mkdir()
+    f.write_text("def f(s, d):\n    return getattr(s, 'domain_fraction', 0.0), "
+                 "d.get('tol_T', None)\n")
+    hits = [h.split()[-1] for h in _fallbacks(f, _config_key_names(), tmp_path)]
+    assert hits == ["domain_fraction", "tol_T"]

@@ -233,3 +233,56 @@ def test_accumulated_time_error_estimate_bounds_the_time_error_at_the_probes(sha
     err = np.max(np.abs(interp_curves(ref, p.t) - p.values), axis=0)
     est = np.array([summary["time_error_at_probes_K"][k] for k in p.labels])
     assert np.all(est >= err) and np.all(est <= 10 * err), (est, err)
+
+
+class _OmegaReader(Observer):
+    """Ω of the problem at every accepted step, as an observer sees it."""
+
+    def __init__(self, problem):
+        self.problem, self.rows = problem, []
+
+    def on_step(self, rec):
+        self.rows.append(self.problem.omega.x.array.copy())
+
+
+def _run_in_order(cfg, outdir, reverse: bool):
+    """The scene's own observers and an Ω reader, in the scene's order with the reader last
+    (``reverse`` False) or in the reverse order with the reader first."""
+    from skin_fenicsx.app.scene import scene_observers
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    problem = build_problem(cfg)
+    newton, stepper = build_solvers(problem, cfg)
+    reader = _OmegaReader(problem)
+    scene = scene_observers(cfg, problem, outdir)
+    observers = [reader, *reversed(scene)] if reverse else [*scene, reader]
+    t = stepper.run(0.0, cfg.time.dt_initial, observers=observers)
+    for obs in observers:
+        obs.finish("completed", t, len(reader.rows))
+    newton.destroy()
+    return problem, reader
+
+
+@pytest.mark.serial  # two builds of the mesh may be partitioned differently
+def test_the_order_of_the_observers_cannot_change_a_result(shared_tmp):
+    """A burn with perfusion feedback from Ω (the residual reads Ω), error control and
+    step-doubling starts: the scene's observers and an Ω reader in two orders give the same
+    state, the same Ω at every step and the same probes.csv and damage.csv, bit for bit
+    (fresh LU: no preconditioner refresh that depends on timings)."""
+    from test_damage import _short_burn
+    from skin_fenicsx.config import config_from_dict
+
+    data = _short_burn(physics={"damage_perfusion": "stasis"})
+    data["indenter"]["T_press"] = 80.0
+    data["solver"] = dict(linear="mumps", reuse=False)  # no timing-dependent refresh
+    cfg = config_from_dict(data)
+    runs = [_run_in_order(cfg, shared_tmp / name, reverse)
+            for name, reverse in (("scene_order", False), ("reversed", True))]
+    (pa, ra), (pb, rb) = runs
+    assert len(ra.rows) == len(rb.rows) > 5
+    assert max(float(r.max()) for r in ra.rows) > 1.0  # stasis acts: Ω passes 1
+    assert all(np.array_equal(a, b) for a, b in zip(ra.rows, rb.rows))
+    assert np.array_equal(pa.w.x.array, pb.w.x.array)
+    for name in ("probes.csv", "damage.csv"):
+        a, b = ((shared_tmp / d / name).read_text() for d in ("scene_order", "reversed"))
+        assert a == b and len(a.splitlines()) > 5, name

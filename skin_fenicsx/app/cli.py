@@ -49,6 +49,9 @@ def _parser() -> argparse.ArgumentParser:
     v = sub.add_parser("validate", help="check a config without running it")
     v.add_argument("config", type=Path)
     _add_set(v)
+    v.add_argument("--ranks", type=int, default=None,
+                   help="MPI ranks of the run the estimate is for (default: those of the "
+                        "launcher, else 1)")
     m = sub.add_parser("mesh", help="build a scene's mesh and write it as .msh")
     m.add_argument("config", type=Path)
     _add_set(m)
@@ -74,6 +77,14 @@ def _rank() -> int:
     return 0
 
 
+def _ranks() -> int:
+    """The number of MPI ranks from the launcher's environment (1 without one)."""
+    for var in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE"):
+        if var in os.environ:
+            return int(os.environ[var])
+    return 1
+
+
 def _fail(msg: str, code: int = 2) -> int:
     if _rank() == 0:
         print(f"skin-fenicsx: error: {msg}", file=sys.stderr, flush=True)
@@ -97,11 +108,23 @@ def _plot(run_dir: Path) -> int:
 
 
 def _validate(args, cfg) -> int:
-    from ..config import known_risks
+    from .. import cost
+    from ..config import ConfigError, known_risks
     from .overrides import parse_override, resolved_value
 
+    ranks = args.ranks or _ranks()
+    if ranks < 1:
+        return _fail(f"--ranks {ranks}: must be positive")
+    try:
+        cost.check_fits(cfg, ranks)
+    except ConfigError as exc:
+        return _fail(str(exc))
+    if _rank() != 0:
+        return 0
     print(f"{args.config}: valid scene '{cfg.name}' ({len(cfg.layers)} layers, "
           f"{cfg.mesh.cell_type} mesh, t_end = {cfg.time.t_end:g} s)")
+    for line in cost.describe(cost.estimate(cfg, ranks)):
+        print(f"  {line}")
     for text in cfg.overrides:
         o = parse_override(text)
         print(f"  --set {text}: resolved {o.key} = {resolved_value(cfg, o)!r}")
@@ -123,6 +146,8 @@ def _mesh(args, cfg) -> int:
 
 
 def _run(args, cfg) -> int:
+    from ..config import ConfigError
+    from ..cost import check_fits
     from ..output.checkpoint import CheckpointError
     from ..output.writers import OutputExists
     from .scene import SceneFailed, SceneInterrupted, run_scene
@@ -130,6 +155,10 @@ def _run(args, cfg) -> int:
     if args.resume is not None and args.output is not None and args.output != args.resume:
         return _fail("--resume continues in its own run directory; drop --output")
     outdir = args.resume or args.output or Path("results") / cfg.name
+    try:
+        check_fits(cfg, _ranks())
+    except ConfigError as exc:
+        return _fail(str(exc))
     try:
         run_scene(cfg, outdir, overwrite=args.overwrite, quiet=args.quiet,
                   resume=args.resume is not None)

@@ -21,6 +21,7 @@ from petsc4py import PETSc
 from .. import compat
 from ..config import Config, Indenter
 from .damage import model_from_config, perfusion_factor, ufl_rate
+from .damage_state import DamageState
 from .geometry import FACETS, Geometry
 from .weakform import (BDF2Rate, FBarFields, Material, MixedFields, bdf_coefficients,
                        coupled_residual, vertex_measure)
@@ -83,10 +84,11 @@ class SkinProblem:
         self.T_ext = fem.Constant(mesh, PETSc.ScalarType(cfg.surface.T_ext))
         self.rate = self._time_rate()
         self._collapse()
-        # Arrhenius damage Ω at the ϑ nodes (damage.model), integrated by the DamageOutput
-        # observer after each accepted step; None: no damage, no extra field
-        self.omega = fem.Function(self._out["T"].function_space, name="omega") \
-            if cfg.damage.on else None
+        # Arrhenius damage Ω at the ϑ nodes (damage.model): model state, advanced by commit();
+        # None: no damage, no extra field
+        self.damage = DamageState(self._out["T"].function_space, geometry.cell_tags,
+                                  self.damage_models()) if cfg.damage.on else None
+        self.omega = self.damage.omega if self.damage is not None else None
         self.residual, self.diagnostics = coupled_residual(
             u=self.u, theta=self.theta, u_n=self.u_n, theta_n=self.theta_n, v=v, s=s,
             mat=self._damage_feedback(), dt=self.rate, dx=self.dx,
@@ -367,17 +369,39 @@ class SkinProblem:
             self.w.x.array[:] += (dt / dt_prev) * (self.w_n.x.array - self.w_nm1.x.array)
         self.w.x.scatter_forward()
 
-    def commit(self):
-        """Accept the step: (w_{n-2} <-) w_{n-1} <- w_n <- w."""
+    def commit(self, accepted: bool = True):
+        """Accept the step: Ω advances over it (with damage), then
+        (w_{n-2} <-) w_{n-1} <- w_n <- w.
+
+        ``accepted=False``: the midpoint of a step taken as two halves; the history shifts,
+        Ω advances over the whole step when its second half is committed
+        (:class:`~skin_fenicsx.model.damage_state.DamageState`).
+        """
+        if self.damage is not None:
+            self.damage.advance(self.temperature(self.w_n.x.array).x.array.copy(),
+                                self.temperature().x.array.copy(), float(self.dt.value),
+                                accepted)
         if self.w_nm2 is not None:
             self.w_nm2.x.array[:] = self.w_nm1.x.array
         self.w_nm1.x.array[:] = self.w_n.x.array
         self.w_n.x.array[:] = self.w.x.array
 
     def restore(self):
-        """Discard a failed step: w <- w_n."""
+        """Discard a failed step: w <- w_n (Ω changes only on commit)."""
         self.w.x.array[:] = self.w_n.x.array
         self.w.x.scatter_forward()
+
+    def saved_history(self) -> list:
+        """Copies of the committed levels w_n, w_{n−1} (, w_{n−2}), for :meth:`rewind`."""
+        return [f.x.array.copy() for f in self.history()[1:]]
+
+    def rewind(self, saved: list):
+        """Back to the committed levels of :meth:`saved_history`, taken before a split step
+        whose first half was committed with ``accepted=False``; Ω was not advanced."""
+        for f, a in zip(self.history()[1:], saved):
+            f.x.array[:] = a
+        if self.damage is not None:
+            self.damage.discard()
 
     # --------------------------------------------------------------- accessors
     def _collapse(self):

@@ -286,10 +286,10 @@ def heat_measures(dx, sw, layer_tags=None):
     from ``layer_tags``, name -> cell tag of ``dx``'s subdomain data) and Gauss in the other
     layers; the capacity by the vertex rule also wherever ``lumped_capacity`` is set."""
     rule = vertex_measure(dx)
-    named = tuple(getattr(sw, "vertex_layers", ()))
-    if getattr(sw, "heat_quadrature", "gauss") == "vertex":
+    named = tuple(sw.vertex_layers)
+    if sw.heat_quadrature == "vertex":
         return rule, rule
-    lumped = getattr(sw, "lumped_capacity", False)
+    lumped = sw.lumped_capacity
     if not named:
         return dx, (rule if lumped else dx)
     if layer_tags is None:
@@ -302,9 +302,9 @@ def heat_measures(dx, sw, layer_tags=None):
 def _vertex_cooling(sw, layer_tags) -> bool:
     """Newton cooling by the vertex rule: with ``heat_quadrature: vertex``, or when the top
     layer (the first of ``layer_tags``) is one of the ``vertex_layers``."""
-    if getattr(sw, "heat_quadrature", "gauss") == "vertex":
+    if sw.heat_quadrature == "vertex":
         return True
-    named = getattr(sw, "vertex_layers", ())
+    named = sw.vertex_layers
     return bool(named) and layer_tags is not None and next(iter(layer_tags)) in named
 
 
@@ -358,7 +358,7 @@ def coupled_residual(*, u, theta, u_n, theta_n, v, s, mat: Material, dt, dx, ds_
     """
     F, J, C = cm.kinematics(u)
     th = ufl.variable(theta)
-    volumetric = getattr(sw, "volumetric", "standard")
+    volumetric = sw.volumetric
     if volumetric == "fbar" and isinstance(dt, BDF2Rate):  # (mixed: Θ has its history)
         raise ValueError("BDF2 is not available with the F-bar option (J̄ has no history)")
     J_theta = cm.thermal_volume_change(theta, mat.alpha, mat.theta0)

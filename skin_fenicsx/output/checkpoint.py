@@ -8,8 +8,9 @@ the vertices like P1, elsewhere by a pair of node indices (edge or diagonal midp
 after all the others; so a state saved on N ranks restores on M ranks.  Rank 0
 writes one ``.npz`` atomically (temporary name, then rename) beside a JSON record of
 the time stepper and of the state of every observer with a ``key`` (outputs so far,
-statistics, integrated quantities).  The damage integral Ω of a scene with
-``damage.model`` lives on the ϑ space; it is keyed the same way, in the same file.
+statistics).  The damage integral Ω of a scene with ``damage.model`` is model state
+(:class:`skin_fenicsx.model.damage_state.DamageState`) on the ϑ space; it is keyed the
+same way, in the same file.
 """
 
 from __future__ import annotations
@@ -234,11 +235,12 @@ class Checkpointer(Observer):
         self._space_keys: dict = {}  # StateKeys of the observers' field spaces
         self.keys = StateKeys(problem.W)
         self.functions = {"w": problem.w, "w_n": problem.w_n, "w_nm1": problem.w_nm1}
-        if getattr(problem, "w_nm2", None) is not None:  # BDF2's history
+        if problem.w_nm2 is not None:  # BDF2's history
             self.functions["w_nm2"] = problem.w_nm2
-        omega = getattr(problem, "omega", None)  # the damage integral, on the ϑ space
-        self.extra = [(StateKeys(omega.function_space), {"omega": omega})] \
-            if omega is not None else []
+        # the model's damage state (Ω, on the ϑ space), saved and restored with the state
+        damage = problem.damage.fields() if problem.damage is not None else {}
+        self.extra = [(StateKeys(next(iter(damage.values())).function_space), damage)] \
+            if damage else []
 
     def track(self, observers) -> None:
         """Save and restore the state of these observers too (those with a ``key``).

@@ -1,11 +1,10 @@
-"""Burn injury of a run: the damage integral Ω alongside the solve, burn depth and degree.
+"""Burn injury of a run: burn depth and degree from the damage integral Ω.
 
 :class:`DamageOutput` is an observer of the time loop (scenes with ``damage.model``).
-After every accepted step it adds the step's damage to Ω at every ϑ node
-(:func:`skin_fenicsx.model.damage.step_integral`, exact for ϑ linear over the step from the
-last accepted state to the new one), so a rejected or failed attempt never touches Ω;
-a checkpoint stores Ω (the ``damage`` field of :class:`~skin_fenicsx.output.checkpoint.
-Checkpointer`) and the observer's rows, so ``--resume`` continues the integral.
+It only reads Ω, which is model state: the problem advances it when a step is accepted
+(:class:`skin_fenicsx.model.damage_state.DamageState`), so every observer, in any order,
+sees the Ω of the state it is called at.  A checkpoint stores Ω with the state and this
+observer's rows, so ``--resume`` continues the integral and the outputs.
 
 Its outputs:
 
@@ -37,7 +36,7 @@ from mpi4py import MPI
 
 from .. import compat
 from ..config import Config
-from ..model.damage import step_integral
+from ..model import damage_state
 from .observers import Observer
 from .writers import write_csv
 from .points import PointEvaluator
@@ -89,20 +88,10 @@ def contour_depth_derivative(depth, omega, d_depth, d_omega, level: float) -> fl
 
 
 def node_groups(problem) -> list[tuple[object, np.ndarray]]:
-    """(model, local dofs of Ω) per distinct damage model; a dof on an interface takes
-    the model of the layer above (layers are assigned bottom first)."""
-    V = problem.omega.function_space
-    cells_dofs = compat.adjacency_array(V.dofmap.list)
-    owner = np.full(len(problem.omega.x.array), -1, dtype=np.int64)
-    models = problem.damage_models()
-    for i in range(len(models), 0, -1):
-        cells = problem.geometry.cell_tags.find(i)
-        owner[cells_dofs[cells].ravel()] = i - 1
-    groups: dict = {}
-    for i, m in enumerate(models):
-        key = next((k for k in groups if k == m), m)
-        groups.setdefault(key, []).append(i)
-    return [(m, np.flatnonzero(np.isin(owner, idx))) for m, idx in groups.items()]
+    """(model, local dofs of Ω) per distinct damage model of the problem
+    (:func:`skin_fenicsx.model.damage_state.node_groups`)."""
+    return damage_state.node_groups(problem.omega.function_space, problem.geometry.cell_tags,
+                                    problem.damage_models())
 
 
 def axis_points(mesh) -> np.ndarray:
@@ -115,11 +104,7 @@ def axis_points(mesh) -> np.ndarray:
 
 
 class DamageOutput(Observer):
-    """Integrates Ω after every accepted step; writes ``damage.csv`` and the summary record.
-
-    It must come before :class:`~skin_fenicsx.output.observers.ProbeOutput` and
-    :class:`~skin_fenicsx.output.observers.FieldOutput` in the observer list, which read Ω.
-    """
+    """Writes ``damage.csv`` and the summary record from the problem's Ω (read only)."""
 
     key = "damage"
 
@@ -127,9 +112,7 @@ class DamageOutput(Observer):
         self.cfg, self.problem, self.path = cfg, problem, path
         self.comm = problem.mesh.comm
         self.omega = problem.omega
-        self.groups = node_groups(problem)
         self.levels = cfg.damage.levels
-        self._theta = None  # ϑ at the last accepted state (local array)
         pts = axis_points(problem.mesh)
         self.axis = PointEvaluator(problem.mesh, pts, "points of the line A-B")
         self.axis_depth = cfg.thickness - pts[:, 2]
@@ -141,7 +124,7 @@ class DamageOutput(Observer):
         self._volume_forms = self._volumes()
         self._layer_dofs = self._dofs_per_layer()
         self.rows: list[list[float]] = []
-        self.wall = 0.0  # s spent in this observer (integral and outputs)
+        self.wall = 0.0  # s spent in this observer (its outputs)
         self.first_reached: dict[str, float | None] = {d: None for d in _DEGREES}
 
     def _volumes(self):
@@ -178,17 +161,11 @@ class DamageOutput(Observer):
 
     # ------------------------------------------------------------------ hooks
     def start(self, t, step):
-        self._theta = self.problem.temperature().x.array.copy()
         if not self.rows:
             self._record(t)
 
     def on_step(self, rec):
         wall0 = _time.perf_counter()
-        theta = self.problem.temperature().x.array.copy()
-        arr = self.omega.x.array
-        for model, dofs in self.groups:
-            arr[dofs] += step_integral(model, self._theta[dofs], theta[dofs], rec.dt)
-        self._theta = theta
         self._record(rec.t)
         self.wall += _time.perf_counter() - wall0
 

@@ -87,7 +87,7 @@ def mumps_options(opts, p, spec, pc_prefix=""):
         opts[q + "mat_mumps_icntl_35"] = 1
         opts[q + "mat_mumps_cntl_7"] = spec.mumps_blr
     opts[q + "mat_mumps_icntl_14"] = mumps_headroom(spec)
-    if getattr(spec, "mumps_ooc", False):  # factors on disk, in MUMPS's own directory
+    if spec.mumps_ooc:  # factors on disk, in MUMPS's own directory
         opts[q + "mat_mumps_icntl_22"] = 1
         os.environ.setdefault("MUMPS_OOC_TMPDIR", tempfile.gettempdir())
 
@@ -97,7 +97,7 @@ def mumps_headroom(spec) -> int:
     failed re-allocations), 30 out of core, where memory is what the option is for (with
     80 the mixed paper-mesh factorisation ran out of this machine's 23 GB; with 30 it
     used 8 GB per process: docs/direct_cost.md)."""
-    return 30 if getattr(spec, "mumps_ooc", False) else 80
+    return 30 if spec.mumps_ooc else 80
 
 
 def _krylov(opts, p, spec):

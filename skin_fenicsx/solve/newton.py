@@ -156,7 +156,7 @@ class NewtonSolver:
             self.P = self.A.duplicate(copy=False)
         self.snes.setJacobian(self._jacobian, self.A, self.P)
         self.snes.setConvergenceTest(self._converged)
-        fraction = getattr(settings, "domain_fraction", 0.0)
+        fraction = settings.domain_fraction
         self.guard = DomainGuard(w, det_F, degree, fraction) \
             if det_F is not None and fraction > 0 else None
         if self.guard is not None:

@@ -87,7 +87,9 @@ class TimeStepper:
     ----------
     problem
         Has ``set_time(t, dt)``, ``predict(dt, dt_prev)``, ``restore()``, ``commit()``
-        and ``displacement()`` (see :class:`skin_fenicsx.model.problem.SkinProblem`).
+        and ``displacement()`` (see :class:`skin_fenicsx.model.problem.SkinProblem`); under
+        error control also ``history()``, ``state_blocks()``, ``saved_history()``,
+        ``rewind()`` and ``commit(accepted=False)`` (the midpoint of a split step).
     newton
         Has ``solve() -> NewtonResult``.
     tspec
@@ -116,8 +118,7 @@ class TimeStepper:
         self.dt_prev2: float | None = None  # the step before dt_prev (BDF2's estimate)
         self.dt_next: float | None = None
         self.total_cutbacks = 0
-        self.adaptive = getattr(tspec, "tol_T", None) is not None or \
-            getattr(tspec, "tol_u", None) is not None
+        self.adaptive = tspec.tol_T is not None or tspec.tol_u is not None
         self._estimator = None
         self.local_error = None  # of the last step with an estimate
         self._half = None  # the first step was taken as two halves of this size
@@ -141,7 +142,7 @@ class TimeStepper:
     def _order_wanted(self) -> int:
         """2 (BDF2) when the scheme is BDF2 and the history since the last jump allows it:
         two states for the formula, three when its error is estimated; else 1."""
-        if not getattr(self.problem, "bdf2", False):
+        if self.tspec.scheme != "bdf2":
             return 1
         return 2 if self.run_len >= (3 if self.adaptive else 2) else 1
 
@@ -162,7 +163,7 @@ class TimeStepper:
 
     def _attempt(self, t_new, dt, observers):
         p = self.problem
-        if getattr(p, "bdf2", False):  # a multistep formula needs the step before
+        if self.tspec.scheme == "bdf2":  # a multistep formula needs the step before
             self._order = p.set_time(t_new, dt, self.dt_prev if self._order_wanted() == 2
                                      else None)
         else:
@@ -215,14 +216,14 @@ class TimeStepper:
         Returns (result, min J, reason or None, error)."""
         p = self.problem
         y_full = p.w.x.array.copy()
-        saved = [f.x.array.copy() for f in p.history()[1:]]
+        saved = p.saved_history()
         p.restore()
         total = [res]
         r1, _, why = self._attempt(t + h / 2, h / 2, observers)
         total.append(r1)
         minJ = None
         if why is None:
-            p.commit()
+            p.commit(accepted=False)  # the midpoint: one accepted step is the whole h
             r2, minJ, why = self._attempt(t + h, h / 2, observers)
             total.append(r2)
         res = replace(total[-1], **{k: sum(getattr(r, k) for r in total) for k in
@@ -236,8 +237,7 @@ class TimeStepper:
             err = max(errs.values()) if errs else 0.0
             self._half = h / 2
         if why is not None or err > 1.0:
-            for f, a in zip(p.history()[1:], saved):
-                f.x.array[:] = a
+            p.rewind(saved)
             self._half = None
         return res, minJ, why, err
 
