@@ -14,6 +14,8 @@ state (:meth:`DamageState.fields`).
 
 from __future__ import annotations
 
+import time as _time
+
 import numpy as np
 from dolfinx import fem
 
@@ -57,6 +59,7 @@ class DamageState:
         self.omega = fem.Function(V, name="omega")
         self.groups = node_groups(V, cell_tags, models)
         self._start = None  # (ϑ at the last accepted state, Δt so far) inside a split step
+        self.wall = 0.0  # s spent in the step integrals
 
     def advance(self, theta_n: np.ndarray, theta: np.ndarray, dt: float,
                 accepted: bool = True) -> None:
@@ -72,9 +75,11 @@ class DamageState:
             self._start = (theta0, span)
             return
         self._start = None
+        wall0 = _time.perf_counter()
         arr = self.omega.x.array
         for model, dofs in self.groups:
             arr[dofs] += step_integral(model, theta0[dofs], theta[dofs], span)
+        self.wall += _time.perf_counter() - wall0
 
     def discard(self) -> None:
         """Forget the first half of a split step that was not accepted."""

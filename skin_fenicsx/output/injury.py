@@ -215,7 +215,9 @@ class DamageOutput(Observer):
                    parameters={layer.name: m.describe() for layer, m in
                                zip(self.cfg.layers, models)},
                    judged_at_depth_mm=self.where,
-                   wall_time_s=self.comm.allreduce(self.wall, op=MPI.MAX),
+                   # s in the damage: the step integrals of the model and these outputs
+                   wall_time_s=self.comm.allreduce(self.wall + self.problem.damage.wall,
+                                                   op=MPI.MAX),
                    max_omega=dict(zip(self._layer_dofs, self.layer_maxima())),
                    burn_degree=degree,
                    time_first_reached_s={k: v for k, v in self.first_reached.items()},
