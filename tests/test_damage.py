@@ -253,6 +253,35 @@ def test_burn_depth_converges_in_mesh_and_time(shared_tmp):
         assert seq[2] > 0.05 and d2 < 0.6 * d1, seq
 
 
+def test_a_split_step_advances_omega_once_and_a_rewind_leaves_it(shared_tmp):
+    """Ω is model state: the midpoint of a step taken as two halves does not advance it; a
+    rewind of that step leaves Ω and the history as they were; the accepted split step adds
+    the step integral over the whole step, from the last accepted state."""
+    problem = build_problem(config_from_dict(_short_burn()), COMM)
+    T = problem._maps["T"]
+    theta = [problem.temperature().x.array.copy()]
+    saved = problem.saved_history()
+    for f, value in ((problem.w, 335.0), (problem.w_n, 310.15)):
+        f.x.array[T] = value
+        f.x.scatter_forward()
+    theta0 = problem.temperature(problem.w_n.x.array).x.array.copy()
+    problem.set_time(0.25, 0.25)
+    problem.commit(accepted=False)  # the midpoint
+    assert np.all(problem.omega.x.array == 0.0)
+    problem.rewind(saved)
+    assert np.array_equal(problem.temperature(problem.w_n.x.array).x.array, theta[0])
+    assert np.all(problem.omega.x.array == 0.0)
+    # again from ϑ0: half, then the second half to 340 K; Ω over all 0.5 s, ϑ linear
+    problem.w_n.x.array[T] = 310.15
+    problem.commit(accepted=False)
+    problem.w.x.array[T] = 340.0
+    problem.w.x.scatter_forward()
+    problem.commit()
+    model = problem.damage_models()[0]
+    want = D.step_integral(model, theta0, np.full_like(theta0, 340.0), 0.5)
+    assert want.max() > 0 and np.allclose(problem.omega.x.array, want, rtol=1e-14, atol=0)
+
+
 # ------------------------------------------------------------------ feedback
 @pytest.mark.parametrize("rule, omegas, dt", [
     ("smooth", (0.2, 2.0), 0.05),
