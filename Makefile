@@ -29,6 +29,12 @@ test: setup lint
 lint: setup
 	/usr/bin/python3 -m flake8 skin_fenicsx scripts tests
 	$(PY) scripts/config_reference.py --check
+	$(PY) scripts/docs_check.py
+
+## The generated docs whose inputs changed since their stamp (scripts/docs_check.py)
+.PHONY: docs-check
+docs-check: setup
+	$(PY) scripts/docs_check.py
 
 ## docs/config.md from the config declarations
 config-doc: setup

@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import bench  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import command_of, stamp  # noqa: E402
 
 STAGES = ["reference", "matrix", "paper", "report"]
 
@@ -51,6 +52,7 @@ def main(argv=None) -> int:
     if "report" in a.stage:
         plans = [plan] if a.quick else [bench.PLANS["full"], bench.PLANS["quick"]]
         bench.render_report(out, plans, a.ranks, a.window, doc, doc.with_suffix(".png"))
+        stamp(doc, "bench", command_of("scripts/bench.py", argv))
     return 0
 
 

@@ -30,6 +30,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import burns, burns_report  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import stamp  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -61,6 +62,7 @@ def main(argv=None) -> int:
     costs = None if a.quick else burns.damage_costs(a.jobs)
     burns_report.write_report(results, plan, command, out, fine, fine_plan, ladder, costs,
                               erfc)
+    stamp(out, "damage", command)
     return 0
 
 

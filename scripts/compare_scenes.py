@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx import logs  # noqa: E402
 from skin_fenicsx.evidence import scenes  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import stamp  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -48,6 +49,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     docs.mkdir(parents=True, exist_ok=True)
     scenes.compare(a.mesh_from, out, docs, t_end, command)
+    stamp(docs / "scenes.md", "scenes", command)
     return 0
 
 

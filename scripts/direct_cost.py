@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import direct_cost as D  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import command_of, stamp  # noqa: E402
 from skin_fenicsx.evidence.report import revision, stack_line  # noqa: E402
 
 
@@ -65,6 +66,7 @@ def main(argv=None) -> int:
     if comm.rank == 0:
         data.write_text(json.dumps(results, indent=1) + "\n")
         args.output.write_text(D.render(results))
+        stamp(args.output, "direct_cost", command_of("scripts/direct_cost.py", argv))
         print(f"wrote {args.output}", flush=True)
     return 0
 

@@ -22,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import limiter_cost as C  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import command_of, stamp  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -42,6 +43,7 @@ def main(argv=None) -> int:
         results = C.measure(args.out, args.ranks, on_row=save)
         save(results)
     args.output.write_text(C.render(results, results.get("command", command)))
+    stamp(args.output, "limiter_cost", command_of("scripts/limiter_cost.py", argv))
     print(f"wrote {args.output} and {data}", flush=True)
     return 0
 

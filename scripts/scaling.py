@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import bench, scaling  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import command_of, stamp  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -53,6 +54,7 @@ def main(argv=None) -> int:
         if a.whole:
             scaling.run_all(a.out / "whole", scaling.WHOLE, force=a.force)
     doc = scaling.render(a.out, results, a.doc, a.doc.with_suffix(".png"))
+    stamp(a.doc, "scaling", command_of("scripts/scaling.py", argv))
     print(f"wrote {doc} and {doc.with_suffix('.png')}")
     return 0
 

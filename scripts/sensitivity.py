@@ -30,6 +30,7 @@ from mpi4py import MPI  # noqa: E402
 
 from skin_fenicsx.config import config_from_dict, load_yaml  # noqa: E402
 from skin_fenicsx.evidence import sensitivity_report  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import stamp  # noqa: E402
 from skin_fenicsx.app.scene import run_scene  # noqa: E402
 
 QUICK_PARAMETERS = ["dermis.E", "dermis.k0", "subcutaneous_fat.alpha", "surface.h",
@@ -69,6 +70,7 @@ def main(argv=None) -> int:
     run_scene(scene(a.quick, True), runs / "with", overwrite=True, comm=comm, quiet=True)
     if comm.rank == 0:
         sensitivity_report.write_report(runs / "with", plain["wall_time_s"], command, out)
+        stamp(out, "sensitivity", command)
     return 0
 
 

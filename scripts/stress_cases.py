@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import stability as S  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import command_of, stamp  # noqa: E402
 from skin_fenicsx.evidence.stability_report import write_report  # noqa: E402
 from skin_fenicsx.logs import configure  # noqa: E402
 
@@ -60,6 +61,7 @@ def main(argv=None) -> int:
     if args.report_only:
         if comm.rank == 0:
             write_report(results, doc, data)
+            stamp(doc, "stability", command_of("scripts/stress_cases.py", argv))
         return 0
     schemes = tuple(k for k in args.schemes.split(",") if k)
     command = S.command_line(sections, keys, args.quick, args.output, not args.no_reference,
@@ -82,6 +84,7 @@ def main(argv=None) -> int:
     S.run_sections(results, sections, keys, plan, command, save, comm)
     if comm.rank == 0:
         write_report(results, doc, data)
+        stamp(doc, "stability", command_of("scripts/stress_cases.py", argv))
         if not args.quiet:
             print(f"wrote {doc} and {data}", flush=True)
     return 0

@@ -28,6 +28,7 @@ sys.path.insert(0, str(ROOT))
 from mpi4py import MPI  # noqa: E402
 
 from skin_fenicsx.evidence import ts_compare  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import command_of, stamp  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -54,6 +55,7 @@ def main(argv=None) -> int:
     if comm.rank == 0:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(text)
+        stamp(out, "time_integration", command_of("scripts/ts_compare.py", argv))
         print(f"[ts_compare] wrote {out}")
     return 0
 

@@ -29,6 +29,7 @@ def main(argv=None) -> int:
     from mpi4py import MPI
 
     from skin_fenicsx.evidence import bench, ublock
+    from skin_fenicsx.evidence.docs_registry import command_of, stamp
     from skin_fenicsx.evidence.bench import Case
     from skin_fenicsx.config import config_from_dict
 
@@ -50,6 +51,8 @@ def main(argv=None) -> int:
         b.destroy()
     if comm.rank == 0:
         a.doc.write_text(ublock.render(sections, comm.size))
+        stamp(a.doc, "ublock_candidates", f"mpirun -n {comm.size} .venv/bin/python "
+              + command_of("scripts/ublock_candidates.py", argv))
         print(f"wrote {a.doc}")
     return 0
 

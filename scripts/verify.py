@@ -20,6 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import verify as ev  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import stamp  # noqa: E402
 from skin_fenicsx.logs import configure  # noqa: E402
 
 
@@ -47,6 +48,7 @@ def main(argv=None) -> int:
     plan = ev.QUICK if args.quick else ev.FULL
     docs = args.docs or ROOT / ("results/verify-quick" if args.quick else "docs")
     ok = ev.write_report(plan, docs, _command(argv), work=args.workdir)
+    stamp(docs / "verification.md", "verification", _command(argv))
     print(f"[verify] wrote {docs / 'verification.md'} and verification.png: "
           f"{'all criteria pass' if ok else 'FAILURES'}")
     return 0 if ok else 1

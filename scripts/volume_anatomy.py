@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from skin_fenicsx.evidence import stability as S  # noqa: E402
+from skin_fenicsx.evidence.docs_registry import command_of, stamp  # noqa: E402
 from skin_fenicsx.evidence import volume_anatomy as V  # noqa: E402
 from skin_fenicsx.logs import configure  # noqa: E402
 
@@ -53,6 +54,7 @@ def main(argv=None) -> int:
     if comm.rank == 0:
         data.write_text(json.dumps(results, indent=1) + "\n")
         doc.write_text(V.render(results))
+        stamp(doc, "volume_anatomy", command_of("scripts/volume_anatomy.py", argv))
         print(f"wrote {doc}", flush=True)
     return 0
 

@@ -143,7 +143,9 @@ def test_sentinel_defaults_resolve_from_other_keys():
 
 def test_config_reference_is_up_to_date():
     """docs/config.md is generated from the declarations (scripts/config_reference.py)."""
-    assert (ROOT / "docs" / "config.md").read_text() == reference_markdown(), \
+    from skin_fenicsx.evidence.docs_registry import strip_stamps
+
+    assert strip_stamps((ROOT / "docs" / "config.md").read_text()) == reference_markdown(), \
         "docs/config.md is stale: run scripts/config_reference.py"
 
 
