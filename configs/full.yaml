@@ -8,7 +8,10 @@
 # patch) and 36 through the thickness; 25*25*37 nodes x 4 = 92,500 dofs.  The paper's
 # extra 72 x 72 refinement of the stratum corneum top is not reproduced (one conforming
 # hexahedral block cannot refine only its top layer; see the model specification).
-# This is hours of wall time on one core: for quick looks use configs/demo.yaml.
+# Wall time of the whole scene (0-50 s), as measured: 354 s on 2 ranks with the default
+# stack (multigrid on the displacement block above 50,000 dofs; `scripts/scaling.py --whole`,
+# load 0.2-2.0 on 2 cores, docs/scaling.md), 857 s on 1 rank (docs/accuracy.md, row "P level
+# 0, BE, Δt 0.5 s", revision e5872a3).  For quick looks use configs/demo.yaml.
 name: full
 layers:   # Table 1 values; cells through each layer (2 + 4 + 10 + 20 = 36)
   - {name: stratum_corneum, cells: 2}
