@@ -589,9 +589,15 @@ inside our stepper's step across the jump.  TSAdapt basic with its defaults (saf
 step change clipped to [0.1, 10]), dt within [time.dt_min, time.dt_max]; Newton
 (newtonls, rtol 1e-8, atol 1e-11) with LU (MUMPS) refactored at every Jacobian.  Our
 stepper runs with the scene's `time` and `solver` settings (safety 0.9, growth ≤ 1.5,
-MUMPS factors kept across steps and Newton iterations); its BDF2 history runs through
-the jump at t_press.  "Restarted at t_press": two runs of our stepper, the second a new
-stepper from the state at t_press, so that its history starts afresh at the jump.
+MUMPS factors kept across steps and Newton iterations).  It restarts at t_press
+(`time.restart_at_jumps: true`, the default; `TimeStepper(restarts=[t_press])` in
+skin_fenicsx/solve/stepping.py): there it drops the BDF2 history and the error estimate's
+history, so the first step after the jump is a backward Euler step (under error
+control checked by step doubling and no longer than `time.dt_initial`), and BDF2 resumes
+once the states since the jump allow it; the Newton predictor alone still extrapolates
+across the jump (an initial guess).  "Restarted at t_press": two runs of our stepper,
+the second a new stepper from the state at t_press (its step-size history dropped as
+well), a check on that restart.
 
 Columns: accepted steps; steps rejected by the error estimate; Newton and linear
 iterations (all attempts); wall time of the time loop alone (forms compiled before,
