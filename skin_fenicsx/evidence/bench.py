@@ -3,15 +3,16 @@
 The cases (:data:`MESHES`, :data:`STACKS`, :data:`PLANS`), the worker that runs one case
 inside ``mpirun`` (``python -m skin_fenicsx.evidence.bench CASE.json``), the driver that
 runs the stages of a plan and reuses the results stored under its output directory, the
-error measures against the plan's reference, and the renderer of the generated block of
+error measures against the converged reference of the scene (``docs/reference/``,
+:func:`reference_errors`), and the renderer of the generated block of
 ``docs/performance.md`` and its plot.  ``scripts/bench.py`` is the command line.
 
 Stages of a plan:
 
-* ``reference``: the plan's reference case;
-* ``matrix``: mesh levels × time steps × stacks, each compared with the reference (the
-  largest |Δϑ| over the probe curves at the times both have, K; the relative error of the
-  peak ‖σ‖ at the end of pressing, or at t_end for a shorter plan);
+* ``reference``: the plan's base case (historically its reference; the errors of every
+  case, this one included, are against the converged reference of docs/accuracy.md);
+* ``matrix``: mesh levels × time steps × stacks (the largest |ϑ − ϑ_ref| over the probe
+  curves, K; the larger relative error of the reference's stress measures);
 * ``paper``: on the plan's paper mesh, over the first ``window`` seconds, fresh LU every
   Newton iteration and the kept coupled LU against the default stack on ``ranks``
   ranks, and the default on 1 rank; the whole scene with the default beside them;
@@ -490,6 +491,24 @@ def case_errors(case_dir: Path, ref_dir: Path, result: dict, ref: dict, t: float
     return probe_error(a.probes(), b.probes()), stress_error(result, ref, t)
 
 
+def reference_errors(case_dir: Path, result: dict) -> tuple:
+    """(probe error in K, stress error) of a case against the converged reference of the
+    scene ``full`` (``docs/reference/``, made by ``scripts/convergence.py``, in
+    docs/accuracy.md): :func:`~skin_fenicsx.evidence.convergence.case_error`'s largest
+    probe error and its larger relative error of the reference's stress measures; (None,
+    None) if the case did not complete or the reference is not stored."""
+    from .convergence import case_error, load_reference
+
+    if not result.get("status", "").startswith("completed"):
+        return None, None
+    try:
+        ref = load_reference("full")
+    except OSError:
+        return None, None
+    e = case_error(Path(case_dir) / "run", ref)
+    return e["probe_max"], e["stress_max"]
+
+
 def per_step(result: dict, window: float | None = None) -> dict:
     """Steps, mean Newton and linear iterations and wall time per step, total timings.
 
@@ -551,19 +570,20 @@ def plan_rows(out: Path, plan: Plan, ranks: int) -> tuple[dict, list]:
     Returns
     -------
     tuple
-        (reference result or {}, [(case, result, probe error, stress error, per_step)]),
-        the reference first; no rows without a stored reference.
+        (base case result or {}, [(case, result, probe error, stress error, per_step)]),
+        the plan's base case first; no rows without it.  The errors are against the
+        converged reference (:func:`reference_errors`), for the base case too.
     """
     ref_case = plan.reference_case(ranks)
     ref = _load(out, ref_case)
     if ref is None:
         return {}, []
-    rows = [(ref_case, ref, 0.0, 0.0, per_step(ref))]
+    rows = [(ref_case, ref, *reference_errors(out / ref_case.name, ref), per_step(ref))]
     for case in plan.matrix_cases(ranks):
         r = _load(out, case)
         if r is None:
             continue
-        eT, es = case_errors(out / case.name, out / ref_case.name, r, ref, plan.stress_time)
+        eT, es = reference_errors(out / case.name, r)
         rows.append((case, r, eT, es, per_step(r)))
     return ref, rows
 
@@ -574,7 +594,7 @@ def _matrix_row(case: Case, r: dict, eT, es, ps: dict) -> list[str]:
             f"{r.get('stepping_s', 0):.0f}", f"{ps['assemble']:.0f}", f"{ps['solve']:.0f}",
             str(ps["steps"]), f"{ps['newton']:.2f}", f"{ps['linear']:.1f}",
             str(r.get("pc_setups", "?")), _mem(r), "" if eT is None else f"{eT:.3f}",
-            "" if es is None else f"{100 * es:.2f} %", _load_cell(r)]
+            "" if es is None else f"{100 * es:.1f} %", _load_cell(r)]
 
 
 def matrix_section(base: Path, plan: Plan, ranks: int, ref: dict, rows: list) -> list[str]:
@@ -597,9 +617,9 @@ def matrix_section(base: Path, plan: Plan, ranks: int, ref: dict, rows: list) ->
     rc = plan.reference_case(ranks)
     header = ["case", "dofs", "status", "wall s", "stepping s", "assemble s", "solve s",
               "steps", "Newton/step", "linear/step", "factorisations", "max rss/rank MB",
-              "probe err K", f"peak ‖σ‖ err at {plan.stress_time:g} s", "load start / end"]
+              "probe err K", "stress err", "load start / end"]
     return ["", f"## Work-precision, plan `{plan.name}` ({ranks} ranks, 0-{plan.t_end:g} s)",
-            "", f"Reference: mesh {rc.mesh}, Δt = {rc.dt:g} s, stack `{rc.stack}`, "
+            "", f"Base case: mesh {rc.mesh}, Δt = {rc.dt:g} s, stack `{rc.stack}`, "
             f"{ref.get('dofs', '?')} dofs, stored in `{Path(base).name}/{plan.name}/{rc.name}/`."
             f"  Command: `{plan.command} --stage reference matrix report`.", "",
             table(header, [_matrix_row(*row) for row in rows])]
@@ -617,7 +637,9 @@ def _whole_scene_line(plan: Plan, case: Case, r: dict) -> str:
     ps = per_step(r)
     target = f"; target {plan.target_s / 60:g} min" if plan.target_s else ""
     return (f"**Whole scene, 0-{plan.t_end:g} s, `{TUNED}` on {case.ranks} ranks: "
-            f"{r['wall_s']:.0f} s wall ({r['wall_s'] / 60:.1f} min{target})**, status "
+            f"{r['wall_s']:.0f} s wall ({r['wall_s'] / 60:.1f} min{target})** at 1-minute load "
+            f"{_load_cell(r)} on {r.get('cpus', '?')} cores, revision "
+            f"{r.get('revision') or '?'}, status "
             f"{r['status']}, {ps['steps']} steps, {ps['newton']:.2f} Newton and "
             f"{ps['linear']:.1f} GMRES iterations per step, {r.get('pc_setups', '?')} "
             f"factorisations, {r.get('retries', 0)} retries, assembly {ps['assemble']:.0f} s "
@@ -635,8 +657,19 @@ def _ratio_lines(out: Path, runs: dict, window: float, ranks: int) -> list[str]:
         lines.append(f"Coupled kept LU (rtol 1e-8) / tuned: "
                      f"**{per['previous'] / per['whole']:.1f}×**.")
     if "one rank" in per and "whole" in per:
-        lines.append(f"Speedup of {ranks} ranks over 1 (tuned, same window): "
-                     f"**{per['one rank'] / per['whole']:.2f}×**.")
+        pair = [runs["one rank"][1], runs["whole"][1]]
+        loads = [x for r in pair for x in (r.get("load_start"), r.get("load_end"))
+                 if x is not None]
+        cores = min(r.get("cpus") or 0 for r in pair)
+        if loads and cores and max(loads) <= cores:
+            lines.append(f"Speedup of {ranks} ranks over 1 (tuned, same window, load at most "
+                         f"{max(loads):.1f} on {cores} cores): "
+                         f"**{per['one rank'] / per['whole']:.2f}×**.")
+        else:
+            lines.append(f"Speedup of {ranks} ranks over 1: not given; the 1-minute load "
+                         f"reached {max(loads or [float('nan')]):.1f} on {cores or '?'} cores "
+                         "during these runs, so the ranks of one run waited for each other "
+                         "(docs/scaling.md measures it on 1 and 2 ranks).")
     if "naive" in runs and "whole" in runs:
         a, b = (RunDirectory(out / runs[k][0].name / "run") for k in ("naive", "whole"))
         if a.has_probes() and b.has_probes():
@@ -712,11 +745,12 @@ def header_lines(base: Path, results: list[dict]) -> list[str]:
              "wall times as ratios between rows of similar load.  Linear-solver details at the "
              "paper resolution: [performance_linear.md](performance_linear.md) "
              "(`scripts/bench_linear.py`).", "",
-             "Errors: the largest |Δϑ| between a case's probe curves (line A-B, four layer "
-             "centres) and the reference curves at the times both have; and the relative error "
-             "of the peak ‖σ‖ (largest cell value of the Cauchy stress norm) at the end of "
-             "pressing (t = 25 s; t_end for a plan that ends earlier).  Targets: 0.1 K and "
-             "2 %.", "",
+             "Errors against the converged reference of [accuracy.md](accuracy.md) "
+             "(`docs/reference/full_probes.csv` and `full_stress.csv`, the scene `full`), as in "
+             "the work-precision block below: the largest |ϑ − ϑ_ref| at the four probes of "
+             "line A-B (layer centres) over the times both have, and the larger relative error "
+             "of the punch force and the mean ‖σ‖ over the dermis under the patch at 12.5 and "
+             "25 s (– where a run has no snapshot there).  Targets: 0.1 K and 2 %.", "",
              "Mesh levels (hexahedra; in-plane cells across patch / outside, outer growth, "
              "cells through SC/VE/dermis/fat):", ""]
     for k, m in MESHES.items():
@@ -731,7 +765,7 @@ def plot(rows: list, png: Path, ranks: int) -> Path:
     Parameters
     ----------
     rows
-        [(plan, case, result, probe error, stress error)], references included (skipped).
+        [(plan, case, result, probe error, stress error)], the plans' base cases included.
     png
         The figure file.
     ranks
@@ -752,15 +786,13 @@ def plot(rows: list, png: Path, ranks: int) -> Path:
              "fieldsplit": "x"}
     first = rows[0][0].name if rows else None
     for plan, case, r, eT, es in rows:
-        if case == plan.reference_case(case.ranks):
-            continue
         colour = f"C{list(STACKS).index(case.stack)}"
         for ax, e in zip(axes, (eT, None if es is None else 100 * es)):
             if e is None:
                 continue
             ax.scatter(r["wall_s"], max(e, 1e-4), marker=marks.get(case.stack, "o"),
                        color=colour if plan.name == first else "none", edgecolors=colour,
-                       label=f"{case.stack} vs {plan.reference[0]} ({plan.name})")
+                       label=f"{case.stack} ({plan.name})")
             ax.annotate(f"{case.mesh} Δt={case.dt:g}", (r["wall_s"], max(e, 1e-4)), fontsize=7)
     _axes(axes, ranks, rows[0][0].t_end if rows else 50.0)
     fig.suptitle("Indenter scene: work against precision")
@@ -771,7 +803,7 @@ def plot(rows: list, png: Path, ranks: int) -> Path:
 
 
 def _axes(axes, ranks: int, t_end: float) -> None:
-    for ax, lab, tol in zip(axes, ("max probe error |Δϑ| (K)", "peak ‖σ‖ error (%)"),
+    for ax, lab, tol in zip(axes, ("max probe error |ϑ − ϑ_ref| (K)", "stress error (%)"),
                             (0.1, 2.0)):
         ax.axhline(tol, ls="--", c="gray")
         ax.set_xscale("log")
