@@ -25,6 +25,7 @@ sys.path.insert(0, str(ROOT))
 from skin_fenicsx.evidence import stability as S  # noqa: E402
 from skin_fenicsx.evidence.docs_registry import command_of, stamp  # noqa: E402
 from skin_fenicsx.evidence import volume_anatomy as V  # noqa: E402
+from skin_fenicsx.evidence.report import revision  # noqa: E402
 from skin_fenicsx.logs import configure  # noqa: E402
 
 
@@ -49,11 +50,13 @@ def main(argv=None) -> int:
             scene = S.case_scene(key, coarse=args.quick, time_scale=0.1 if args.quick else 1.0)
             results[key] = V.run_anatomy(scene, comm)
             results[key].update(title=next(c.title for c in S.CASES if c.key == key),
-                                command=command, ranks=comm.size)
+                                command=command, ranks=comm.size, revision=revision())
         results["_meta"] = dict(command=command, ranks=comm.size)
     if comm.rank == 0:
         data.write_text(json.dumps(results, indent=1) + "\n")
-        doc.write_text(V.render(results))
+        stab = ROOT / "docs" / "stability.json"
+        doc.write_text(V.render(results, json.loads(stab.read_text()) if stab.is_file()
+                                else None))
         stamp(doc, "volume_anatomy", command_of("scripts/volume_anatomy.py", argv))
         print(f"wrote {doc}", flush=True)
     return 0

@@ -110,7 +110,7 @@ DOCS = (
           _run("verification/")),
     Entry("volume_anatomy", "docs/volume_anatomy.md", "scripts/volume_anatomy.py --report-only",
           ("scripts/volume_anatomy.py",) + _ev("volume_anatomy"), _run("full.yaml"),
-          ("docs/volume_anatomy.json",), cost="redraw"),
+          ("docs/volume_anatomy.json", "docs/stability.json"), cost="redraw"),
 )
 
 

@@ -154,11 +154,46 @@ _HEAD = ["t s", "Δt s", "converged", "Newton", "min J", "max J in that cell",
          "outside the patch edge mm (< 0: under it)"]
 
 
-def render(results: dict) -> str:
-    """The Markdown page of :func:`run_anatomy` results (by case key; ``_meta``)."""
+def _stability_run(stability: dict, key: str) -> dict | None:
+    """The last invocation recorded in docs/stability.json that ran case ``key``."""
+    found = None
+    for run in stability.get("runs", []):
+        ran = not run.get("cases") or key in run["cases"]
+        if "cases" in run.get("sections", []) and ran:
+            found = run
+    return found
+
+
+def _same_cases(cases: dict, stability: dict | None) -> list[str]:
+    """Each case's end here beside its end in docs/stability.md, with the runs behind them."""
+    out = []
+    for key, r in cases.items():
+        s = (stability or {}).get("cases", {}).get(key)
+        if not s:
+            continue
+        run = _stability_run(stability, key) or {}
+        where = ", ".join(x for x in (f"`{run['command']}`" if run.get("command") else "",
+                                      f"revision {run['revision']}" if run.get("revision")
+                                      else "", f"{run['ranks']} rank(s)" if run.get("ranks")
+                                      else "") if x)
+        out.append(f"- {r['title']}: here {r['status']} at t = {r['t_final']:.4g} s "
+                   f"(`solver.refresh: its`); in docs/stability.md {s['status']} at t = "
+                   f"{s['t_final']:.4g} s (`solver.refresh: cost`, the default"
+                   f"{'; ' + where if where else ''}).")
+    if not out:
+        return []
+    return ["## The same cases in docs/stability.md", "",
+            "Two runs of one case that differ in the rule that rebuilds the kept "
+            "preconditioner take different steps once Newton is near its iteration limit, "
+            "so a run that stops, stops at a different time.  Each doc gives the end of its "
+            "own run:", "", *out, ""]
+
+
+def render(results: dict, stability: dict | None = None) -> str:
+    """The Markdown page of :func:`run_anatomy` results (by case key; ``_meta``), with the
+    ends of the same cases in ``stability`` (docs/stability.json) beside them."""
     from .report import table
 
-    meta = results.get("_meta", {})
     L = ["# Volume change inside the cells", "",
          "Cases of `docs/stability.md`: the paper's scene on the demo mesh, all layers at "
          "ν = 0.4999 in the ν cases, the paper's ν = 0.48 in the 5 mm indentation. Each "
@@ -176,8 +211,11 @@ def render(results: dict) -> str:
     for key, r in cases.items():
         acc = _accepted(r["rows"])
         worst = min(acc, key=lambda x: x["min_J"]) if acc else None
-        summary.append([r["title"], f"`{r.get('command', meta.get('command', '?'))}`, "
-                        f"{r.get('ranks', meta.get('ranks', 1))} rank(s)",
+        run_by = f"`{r['command']}`, {r.get('ranks', 1)} rank(s)" if "command" in r else \
+            "not recorded"
+        if r.get("revision"):
+            run_by += f", revision {r['revision']}"
+        summary.append([r["title"], run_by,
                         f"{r['status']} at t = {r['t_final']:.4g} s",
                         f"{r['wall']:.0f}", "—" if worst is None else f"{worst['min_J']:.3g}",
                         "—" if worst is None else f"{worst['t']:.4g}",
@@ -191,7 +229,7 @@ def render(results: dict) -> str:
         L += [f"## {r['title']}: the last solves before the stop", "",
               f"`{r['message']}`", "",
               table(_HEAD, [_row(x, r["layers"]) for x in r["rows"][-12:]]), ""]
-    return "\n".join(L + _findings(cases)) + "\n"
+    return "\n".join(L + _findings(cases) + _same_cases(cases, stability)) + "\n"
 
 
 def _findings(cases: dict) -> list[str]:
