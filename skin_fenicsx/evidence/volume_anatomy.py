@@ -176,17 +176,18 @@ def _same_cases(cases: dict, stability: dict | None) -> list[str]:
                                       f"revision {run['revision']}" if run.get("revision")
                                       else "", f"{run['ranks']} rank(s)" if run.get("ranks")
                                       else "") if x)
+        ranks = f", {r['ranks']} rank(s)" if r.get("ranks") else ""
         out.append(f"- {r['title']}: here {r['status']} at t = {r['t_final']:.4g} s "
-                   f"(`solver.refresh: its`); in docs/stability.md {s['status']} at t = "
+                   f"(`solver.refresh: its`{ranks}); in docs/stability.md {s['status']} at t = "
                    f"{s['t_final']:.4g} s (`solver.refresh: cost`, the default"
                    f"{'; ' + where if where else ''}).")
     if not out:
         return []
     return ["## The same cases in docs/stability.md", "",
             "Two runs of one case that differ in the rule that rebuilds the kept "
-            "preconditioner take different steps once Newton is near its iteration limit, "
-            "so a run that stops, stops at a different time.  Each doc gives the end of its "
-            "own run:", "", *out, ""]
+            "preconditioner, or in their ranks, take different steps once Newton is near its "
+            "iteration limit, so a run that stops, stops at a different time.  Each doc "
+            "gives the end of its own run:", "", *out, ""]
 
 
 def render(results: dict, stability: dict | None = None) -> str:
