@@ -128,6 +128,13 @@ def _few(items, n: int = 5) -> str:
     return ", ".join(items[:n]) + (f" and {len(items) - n} more" if len(items) > n else "")
 
 
+def _commits(rev: str, items, root: Path) -> str:
+    """' (N commits)': the commits since ``rev`` that touched the changed paths."""
+    paths = sorted({p for item in items for p in re.findall(r"[\w./-]+\.\w+", item)})
+    n = git("rev-list", "--count", f"{rev}..HEAD", "--", *paths, root=root).strip()
+    return f" ({n} commits)" if n and n != "0" else " (uncommitted)"
+
+
 def _check_entry(e: Entry, root: Path, cache: dict) -> Finding:
     f = Finding(e)
     doc = root / e.doc
@@ -163,11 +170,13 @@ def _check_entry(e: Entry, root: Path, cache: dict) -> Finding:
     run_base = _oldest([base] + named, root)
     runs = changed(run_base, e.runs, root, cache)
     if report:
-        f.reasons.append(f"report code changed since {base}: " + _few(report))
+        f.reasons.append(f"report code changed since {base}{_commits(base, report, root)}: "
+                         + _few(report))
     if data:
         f.reasons.append("stored data changed since the stamp: " + _few(data))
     if runs:
-        f.reasons.append(f"run code or configs changed since {run_base}: " + _few(runs))
+        f.reasons.append(f"run code or configs changed since {run_base}"
+                         f"{_commits(run_base, runs, root)}: " + _few(runs))
     if e.cost == "redraw" and (s is None or not s["clean"] or report or data):
         f.fail = True
     return f
