@@ -371,7 +371,25 @@ def _cost_table(models, table: dict) -> list[str]:
         r = table[m.key]
         lines.append(f"| {m.label} | {r['dofs']} | {r['steps']} | {r['newton']} | "
                      f"{r['wall_time_s']:.1f} | {r['wall_ratio']:.2f} |")
-    return lines + [""]
+    return lines + ["", *_timing_spread(models, table)]
+
+
+def _timing_spread(models, table: dict) -> list[str]:
+    """The wall-time ratios of the runs that do the full model's work (its unknowns and
+    steps, Newton iterations within 2 %): how far one run's timing scatters."""
+    ref = table[models[0].key]
+    same = [m for m in models[1:] if table[m.key]["dofs"] == ref["dofs"]
+            and table[m.key]["steps"] == ref["steps"]
+            and abs(table[m.key]["newton"] - ref["newton"]) <= 0.02 * ref["newton"]]
+    if not same:
+        return []
+    ratios = [table[m.key]["wall_ratio"] for m in same]
+    its = [table[m.key]["newton"] for m in [models[0], *same]]
+    return [f"Timing spread: {len(same)} runs do the full model's work ({ref['dofs']} "
+            f"unknowns, {ref['steps']} steps, {min(its)}-{max(its)} Newton iterations: "
+            f"{', '.join(m.label for m in same)}) and took {min(ratios):.2f}-"
+            f"{max(ratios):.2f} times its wall time, one run each at the load stated above.  "
+            "A wall-time ratio within that range is not a measured difference.", ""]
 
 
 def _paper_table(models, results: dict, out: Path, t: float) -> list[str]:
