@@ -131,3 +131,17 @@ def test_registry_paths_exist_and_docs_check_runs():
                           capture_output=True, text=True, cwd=ROOT)
     assert "generated docs:" in proc.stdout, proc.stderr
     assert proc.returncode in (0, 1)
+
+
+def test_yaml_comment_is_not_a_change_and_a_value_is(tmp_path):
+    root, entries = _repo(tmp_path)
+    (root / "scene.yaml").write_text("# wall time: hours\ntime: {t_end: 50.0}\n")
+    _git(root, "add", "scene.yaml")
+    _git(root, "commit", "-qm", "config")
+    e = Entry("c", "docs/c.md", "gen c", ("pkg/gen.py",), runs=("scene.yaml",))
+    (root / "docs" / "c.md").write_text("# c\n\n" + stamp_text(e, root=root) + "\n")
+    (root / "scene.yaml").write_text("# wall time: 354 s on 2 ranks\ntime: {t_end: 50.0}\n")
+    assert not check(root, [e])[0].stale
+    (root / "scene.yaml").write_text("time: {t_end: 25.0}\n")
+    found = check(root, [e])[0]
+    assert found.stale and not found.fail and "scene.yaml (modified)" in found.reasons[0]

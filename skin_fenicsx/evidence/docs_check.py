@@ -4,7 +4,8 @@ For every entry of :data:`~skin_fenicsx.evidence.docs_registry.DOCS`, :func:`che
 the inputs at the stamped revision with the working tree (``git diff -M``, so committed and
 uncommitted changes both count).  A file that only moved (a rename at 100 % similarity),
 a Python file whose text differs in its import lines and ``skin_fenicsx.*`` module paths
-alone (moved or not), and a new package's ``__init__.py`` are not changes.  A doc without
+alone (moved or not), a YAML file whose parsed content is the same (comments), and a new
+package's ``__init__.py`` are not changes.  A doc without
 a stamp is checked from the newest revision its text names.
 The run inputs are checked from the oldest of the stamp's revision and the revisions the
 text names (the revisions of the runs, which a redrawn report keeps).
@@ -57,6 +58,19 @@ def _normalised(text: str) -> list:
     return out
 
 
+def _same_content(path: str, before: str, now: str) -> bool:
+    """Whether two versions of a file differ only where no run can see it: the imports and
+    module paths of Python code, the comments and layout of YAML."""
+    if path.endswith(".py"):
+        return _normalised(before) == _normalised(now)
+    import yaml
+
+    try:
+        return yaml.safe_load(before) == yaml.safe_load(now)
+    except yaml.YAMLError:
+        return False
+
+
 def _matches(path: str, inputs) -> bool:
     return any(path == p or (p.endswith("/") and path.startswith(p)) for p in inputs)
 
@@ -82,11 +96,11 @@ def changed(rev: str, inputs, root: Path = ROOT, cache: dict | None = None) -> l
             continue
         if status == "R100" or (status == "A" and new.endswith("__init__.py")):
             continue  # a pure move; a new package's marker
-        if status[0] in "RM" and new.endswith(".py"):
+        if status[0] in "RM" and new.endswith((".py", ".yaml")):
             before = git("show", f"{rev}:{old}", root=root)
             now = (root / new).read_text() if (root / new).is_file() else ""
-            if _normalised(before) == _normalised(now):
-                continue  # only imports and module paths differ
+            if _same_content(new, before, now):
+                continue  # only imports and module paths, or YAML comments, differ
         how = {"M": "modified", "A": "added", "D": "deleted"}.get(status[0], "edited")
         out.append(f"{new} ({how})" if status[0] != "R" else f"{new} (moved from {old}, {how})")
     return out
@@ -132,7 +146,9 @@ def _commits(rev: str, items, root: Path) -> str:
     """' (N commits)': the commits since ``rev`` that touched the changed paths."""
     paths = sorted({p for item in items for p in re.findall(r"[\w./-]+\.\w+", item)})
     n = git("rev-list", "--count", f"{rev}..HEAD", "--", *paths, root=root).strip()
-    return f" ({n} commits)" if n and n != "0" else " (uncommitted)"
+    if not n or n == "0":
+        return " (uncommitted)"
+    return f" ({n} commit{'s' if n != '1' else ''})"
 
 
 def _check_entry(e: Entry, root: Path, cache: dict) -> Finding:
