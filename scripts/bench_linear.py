@@ -74,6 +74,7 @@ def main(argv=None) -> int:
 
     from skin_fenicsx.config import load_config
     from skin_fenicsx.app.scene import build_problem
+    from skin_fenicsx.evidence.docs_registry import command_of, stamp  # the start revision
 
     comm = MPI.COMM_WORLD
     cfg = load_config(a.config)
@@ -98,8 +99,6 @@ def main(argv=None) -> int:
                          f"{m['per_apply']:.3f} | {m['its']} | {m['rel']:.1e} |")
         a.doc.parent.mkdir(parents=True, exist_ok=True)
         a.doc.write_text("\n".join(lines) + "\n")
-        from skin_fenicsx.evidence.docs_registry import command_of, stamp
-
         stamp(a.doc, "performance_linear", f"mpirun -n {comm.size} .venv/bin/python "
               + command_of("scripts/bench_linear.py", argv))
         print("\n".join(lines))

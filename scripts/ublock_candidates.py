@@ -28,8 +28,9 @@ def main(argv=None) -> int:
 
     from mpi4py import MPI
 
+    from skin_fenicsx.evidence.docs_registry import command_of, stamp  # the start revision
+
     from skin_fenicsx.evidence import bench, ublock
-    from skin_fenicsx.evidence.docs_registry import command_of, stamp
     from skin_fenicsx.evidence.bench import Case
     from skin_fenicsx.config import config_from_dict
 

@@ -149,17 +149,23 @@ def git(*args, root: Path = ROOT) -> str:
     return proc.stdout if proc.returncode == 0 else ""
 
 
+#: HEAD when this module was first imported (a generator's start)
+_START_REV = git("rev-parse", "--short=12", "HEAD").strip()
+
 _STAMP = re.compile(r"^<!-- generated (?P<key>[\w.-]+): revision (?P<rev>\S+), "
                     r"(?P<tree>clean|unclean: [^;]*); command `(?P<command>[^`]*)`; "
                     r"data (?P<data>[^;]*); inputs (?P<inputs>.*) -->$", re.M)
 
 
 def stamp_text(e: Entry, command: str | None = None, root: Path = ROOT) -> str:
-    """The stamp line of ``e`` for the tree at ``root`` as it is now."""
-    rev = git("rev-parse", "--short=12", "HEAD", root=root).strip() or "none"
+    """The stamp line of ``e``: the revision when this process imported the registry (its
+    start, for the generators that import it first) and whether the inputs differ from it
+    now (uncommitted changes, or commits made while the generator ran)."""
+    rev = (_START_REV if Path(root) == ROOT else "") or \
+        git("rev-parse", "--short=12", "HEAD", root=root).strip() or "none"
     code = e.report + e.runs
-    dirty = [ln[3:] for ln in git("status", "--porcelain", "--untracked-files=no", "--",
-                                  *code, root=root).splitlines() if ln.strip()]
+    dirty = [ln for ln in git("diff", "--name-only", rev, "--", *code, root=root).splitlines()
+             if ln.strip()] if rev != "none" else []
     tree = "clean" if not dirty else "unclean: " + " ".join(dirty)
     data = " ".join(f"{d}@{git('hash-object', d, root=root).strip()[:12] or 'absent'}"
                     for d in e.data) or "none"
