@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Callable
 
 from . import bench
+from .docs_registry import command_of, entry_of_script, stamp
 from .report import ROOT
 
 __all__ = ["study_main"]
@@ -58,8 +59,6 @@ def study_main(argv, description: str, script: str, scenes: list[str], out_name:
         for scene in names:
             run(scene, out, a.ranks, a.force)
     report(names, out, doc, script + (" --quick" if a.quick else ""), a.ranks)
-    from .docs_registry import command_of, entry_of_script, stamp
-
     stamp(doc, entry_of_script(script).key, command_of(script, argv))
     print(f"report: {doc}")
     return 0
