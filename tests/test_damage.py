@@ -141,19 +141,25 @@ def _run_traced(cfg, outdir):
 
 
 def test_omega_is_the_sum_over_accepted_steps_only(shared_tmp):
-    """Rejected attempts (tight tolerance, large first step) leave Ω as it was: the final
-    Ω equals the step integrals over the accepted states, and never decreases."""
+    """Rejected attempts (tight tolerance, large first step) leave Ω as it was: at the
+    hottest nodes Ω after every accepted step equals Henriques' rate (the published
+    constants above) integrated by Gauss quadrature over ϑ linear between the accepted
+    states, and never decreases."""
     data = _short_burn(time={"tol_T": 0.002, "dt_initial": 0.2})
+    assert data["damage"]["model"] == "henriques"
     cfg = config_from_dict(data)
     summary, trace, problem = _run_traced(cfg, shared_tmp / "run")
     assert summary["steps"]["error_rejects"] + summary["steps"]["cutbacks"] > 0
-    model = problem.damage_models()[0]
-    omega = np.zeros_like(trace.rows[0][2])
-    for (_, th0, _), (dt, th1, om) in zip(trace.rows[:-1], trace.rows[1:]):
-        prev = omega.copy()
-        omega += D.step_integral(model, th0, th1, dt)
-        assert np.allclose(om, omega, rtol=1e-12, atol=0.0)
-        assert np.all(om >= prev)
+    final = trace.rows[-1][2]
+    nodes = np.argsort(final)[-3:]  # this rank's most damaged nodes
+    omega = np.zeros(len(nodes))
+    for (_, th0, om0), (dt, th1, om) in zip(trace.rows[:-1], trace.rows[1:]):
+        for k, i in enumerate(nodes):
+            T0, T1 = th0[i] - K, th1[i] - K
+            omega[k] += _ramp_reference("henriques", T0, T1, dt,
+                                        n=max(4, int(8 * abs(T1 - T0))))
+        assert np.allclose(om[nodes], omega, rtol=1e-10, atol=0.0), (om[nodes], omega)
+        assert np.all(om >= om0)
     # the scene burns: the check is not vacuous
     assert COMM.allreduce(float(omega.max()), op=MPI.MAX) > 1.0
 

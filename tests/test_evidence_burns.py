@@ -8,7 +8,7 @@ import pytest
 from mpi4py import MPI
 
 from skin_fenicsx.evidence import burns
-from skin_fenicsx.app.scene import run_scene
+from test_damage import K, PUBLISHED, _ramp_reference
 
 
 def test_crossing_interpolates_log_omega_in_log_time():
@@ -23,20 +23,40 @@ def test_crossing_interpolates_log_omega_in_log_time():
     assert burns.crossing(times, [0, 0, 3, 9], 1.0).text() == "4 s"
 
 
-def test_point_integrals_equal_the_scene_damage_field(shared_tmp):
-    """The sweep's Ω at the basal node equals the scene's nodal Ω there (one history)."""
+def test_point_integrals_are_the_published_rates_over_the_point_history(monkeypatch):
+    """The sweep's Ω at the judged points (0.1 mm, the basal layer under the 0.02 mm
+    stratum corneum and 0.08 mm viable epidermis; 1.6 mm, the dermis base), for every
+    model, equals the published rate (test_damage.PUBLISHED) integrated by Gauss
+    quadrature over ϑ linear between the accepted states at that point."""
+    seen = {}
+
+    class Recorded(burns._InterfaceDamage):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            seen["points"], seen["history"] = self.evaluate.points, []
+
+        def start(self, t, step):
+            super().start(t, step)
+            seen["history"].append((0.0, self.theta.copy()))
+
+        def on_step(self, rec):
+            super().on_step(rec)
+            seen["history"].append((rec.dt, self.theta.copy()))
+
+    monkeypatch.setattr(burns, "_InterfaceDamage", Recorded)
     plan = burns.Plan(temperatures=(70.0,), contact_times=(2.0,), cooldown=6.0)
     res = burns.run_contact(70.0, 2.0, plan, comm=MPI.COMM_WORLD)
-    cfg = burns.burn_config(70.0, 2.0, plan)
-    summary = run_scene(cfg, shared_tmp / "run", comm=MPI.COMM_WORLD, quiet=True)
-    if MPI.COMM_WORLD.rank == 0:
-        rows = np.loadtxt(shared_tmp / "run" / "damage.csv", delimiter=",", skiprows=1)
-        head = (shared_tmp / "run" / "damage.csv").read_text().split("\n")[0].split(",")
-        basal = rows[-1, head.index("omega_basal")]
-        assert basal > 0.1
-        assert res["omega"]["henriques"]["basal"] == pytest.approx(basal, rel=1e-10)
-        assert res["steps"] == summary["steps"]["steps"]
-    assert res["omega"]["weaver_stoll"]["basal"] != res["omega"]["henriques"]["basal"]
+    assert np.allclose(seen["points"], [[0, 0, 6.0 - 0.1], [0, 0, 6.0 - 1.6]], atol=1e-12)
+    assert sorted(res["omega"]) == sorted(PUBLISHED)
+    hist = seen["history"]
+    assert len(hist) == res["steps"] + 1
+    for name, where in res["omega"].items():
+        for j, key in enumerate(("basal", "dermis_base")):
+            ref = sum(_ramp_reference(name, a[j] - K, b[j] - K, dt,
+                                      n=max(4, int(8 * abs(b[j] - a[j]))))
+                      for (_, a), (dt, b) in zip(hist[:-1], hist[1:]))
+            assert where[key] == pytest.approx(ref, rel=1e-10, abs=1e-300), (name, key)
+    assert res["omega"]["henriques"]["basal"] > 0.1  # the contact burns the basal layer
 
 
 @pytest.mark.serial

@@ -46,9 +46,25 @@ def test_the_limiter_is_symmetric_and_conserves_heat():
     rows, cols, f, alpha, g = _chain(T)
     pair = {(i, j): a for i, j, a in zip(rows, cols, alpha)}
     assert all(pair[(i, j)] == pair[(j, i)] for i, j in pair)
-    assert np.allclose(f[np.lexsort((cols, rows))], -f[np.lexsort((rows, cols))])
     assert abs(g.sum()) < 1e-12 * np.abs(f).sum()
-    assert ((alpha >= 0.0) & (alpha <= 1.0)).all()
+
+
+def test_the_limiter_on_a_chain_worked_by_hand():
+    """ϑ = 37, 38, 47, 48 with d = |l| = 1 (q = 2 at the ends, 4 inside), entries in the
+    order (0,1), (1,0), (1,2), (2,1), (2,3), (3,2); by hand from the formulas of
+    skin_fenicsx/solve/limiter.py:
+    f = −1, 1, −9, 9, −1, 1.  The ends are extrema (one neighbour is both bounds):
+    R⁻_0 = 0, R⁺_3 = 0.  Node 1: P⁻ = −9, Q⁻ = 4 (37 − 38) = −4, R⁻ = 4/9; node 2:
+    P⁺ = 9, Q⁺ = 4 (48 − 47) = 4, R⁺ = 4/9; every other factor is 1.  So α = 0 on the
+    end edges and min(4/9, 4/9) on the middle one, and the correction Σ (1 − α) f is
+    −1, 1 − 5/9·9 = −4, 4, 1: the antidiffusion into node 1, 4/9 · (−9) = −4, takes it
+    exactly to Q⁻_1."""
+    T = np.array([37.0, 38.0, 47.0, 48.0])
+    rows, cols, f, alpha, g = _chain(T)
+    assert rows.tolist() == [0, 1, 1, 2, 2, 3] and cols.tolist() == [1, 0, 2, 1, 3, 2]
+    assert np.array_equal(f, [-1.0, 1.0, -9.0, 9.0, -1.0, 1.0])
+    assert np.allclose(alpha, [0.0, 0.0, 4 / 9, 4 / 9, 0.0, 0.0], rtol=0.0, atol=1e-15)
+    assert np.allclose(g, [-1.0, -4.0, 4.0, 1.0], rtol=0.0, atol=1e-13)
 
 
 def test_no_antidiffusion_enters_a_local_extremum():
@@ -60,7 +76,12 @@ def test_no_antidiffusion_enters_a_local_extremum():
         mine = rows == node
         assert (f[mine] >= 0.0).all() and (alpha[mine] == 0.0).all()
         assert g[node] == pytest.approx(f[mine].sum())
-    assert (alpha[(rows == 0) | (rows == 6)] <= 1.0).all()
+    # every node here is an extremum (the ends too: one neighbour is both bounds; node 1
+    # is not, but each of its edges ends at one), so no antidiffusion is left and the
+    # correction is the raw flux sum, by hand: −3, 3 − 50, 50 + 30, −30 − 1, 1 + 21,
+    # −21 + 2.5, −2.5
+    assert np.array_equal(alpha, np.zeros(len(rows)))
+    assert np.allclose(g, [-3.0, -47.0, 80.0, -31.0, 22.0, -18.5, -2.5], rtol=0.0, atol=1e-12)
 
 
 def test_a_monotone_profile_keeps_the_galerkin_scheme():

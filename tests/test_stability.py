@@ -653,11 +653,21 @@ def test_fast_stress_case(key):
     assert any(abs(t - data["indenter"]["t_press"]) < 1e-9 for t in times)
     assert times[-1] == pytest.approx(data["time"]["t_end"])
     assert r["min_J"] > 0
-    assert np.all(np.isfinite(np.array(r["rows"])))
-    # the reported violation is the shared criterion applied to the monitor's rows
-    rows = np.array(r["rows"])
-    assert (r["violation_cold_K"], r["violation_hot_K"]) == ST.violation(
-        rows[:, 2], rows[:, 3], r["cold_K"], r["hot_K"], rows[:, 4], rows[:, 5])
+    rows, K = np.array(r["rows"]), 273.15
+    assert np.all(np.isfinite(rows))
+    # the monitor against the demo's data (configs/demo.yaml): ϑ starts uniform at 37 °C
+    # with nothing accumulated; the patch holds 90 °C in stage I, so the hottest node is
+    # at 90 °C at every step of it; ambient air at 25 °C cools the skin off the patch
+    # below 37 °C; the data span [25, 90] °C, and nothing leaves it widened by the
+    # heating allowances
+    assert rows[0, :6].tolist() == [0.0, 0.0, 37.0 + K, 37.0 + K, 0.0, 0.0]
+    stage_one = (rows[:, 0] > 0) & (rows[:, 0] <= data["indenter"]["t_press"] + 1e-9)
+    assert stage_one.any()
+    assert np.allclose(rows[stage_one, 3], 90.0 + K, rtol=0.0, atol=1e-9), rows[:, 3]
+    assert r["T_max_C"] == pytest.approx(90.0, abs=1e-9) and r["T_min_C"] < 37.0
+    assert np.all(np.diff(rows[:, 4]) >= 0.0) and np.all(np.diff(rows[:, 5]) >= 0.0)
+    assert (r["cold_K"], r["hot_K"]) == (25.0 + K, 90.0 + K)
+    assert (r["violation_cold_K"], r["violation_hot_K"]) == (0.0, 0.0)
 
 
 def test_temperature_bounds_follow_the_data():

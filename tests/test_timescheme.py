@@ -186,8 +186,21 @@ def test_an_interrupted_adaptive_run_resumes_to_the_uninterrupted_result(tmp_pat
     assert np.allclose(rows[0]["dt_s"], rows[1]["dt_s"], rtol=1e-5)
     err = rows[1]["error"]
     assert np.all(err <= 1.0)  # NaN (no estimate) fails too
-    assert RunDirectory(tmp_path / "full").summary()["steps"]["max_error"] == \
-        pytest.approx(np.nanmax(err))
+    # the error column is the estimate the controller acted on: after a step n of order q
+    # the next step, where no attempt of it was rejected or cut and the factor was not
+    # clipped to [0.2, growth] or by dt_max, is h_n · safety · err_n^(−1/(q+1)); the step
+    # sizes h come from probes.csv's times, written by another observer
+    h, q, ts = np.diff(b.t), rows[1]["order"], cfg.time
+    redo = (rows[1]["rejected"] + rows[1]["cutbacks"])[1:] > 0
+    factor = ts.safety * err[:-1] ** (-1.0 / (q[:-1] + 1))
+    free = ~redo & (factor > 0.2) & (factor < ts.growth) & (h[:-1] * factor < ts.dt_max)
+    free[-1] = False  # the last step is trimmed to land on t_end
+    assert free.sum() > 20
+    assert np.allclose(h[1:][free], (h[:-1] * factor)[free], rtol=1e-6, atol=0.0)
+    # so the errors the step sizes imply bound the summary's largest error from below
+    implied = (ts.safety * h[:-1] / h[1:])[free] ** (q[:-1][free] + 1)
+    max_error = RunDirectory(tmp_path / "full").summary()["steps"]["max_error"]
+    assert implied.max() * (1 - 1e-5) <= max_error <= 1.0, (implied.max(), max_error)
 
 
 # ------------------------------------------- erfc case: discontinuous start, global error
