@@ -21,9 +21,16 @@ demo: setup
 	$(MPIRUN) $(VENV)/bin/skin-fenicsx run configs/demo.yaml --output results/demo-$(STAMP)
 	@echo "demo results: results/demo-$(STAMP)/ (open fields.xdmf in ParaView; probes.csv; summary.json; *.png)"
 
-## The test suite: the linter, the suite serially, then the parallel part on $(NP) ranks
+## The test suite but the tests marked slow: the linter, the suite serially, then the
+## part not marked serial on $(NP) ranks
 test: setup lint
-	@scripts/run_tests.sh $(PY) "$(MPIRUN)"
+	@scripts/run_tests.sh $(PY) "$(MPIRUN)" fast
+
+## Everything: the linter, then every test (the slow evidence runs too), serially and the
+## part not marked serial on $(NP) ranks
+.PHONY: test-all
+test-all: setup lint
+	@scripts/run_tests.sh $(PY) "$(MPIRUN)" all
 
 ## pyflakes, pycodestyle and McCabe complexity (settings in .flake8); the config reference
 lint: setup
@@ -34,8 +41,9 @@ lint: setup
 config-doc: setup
 	$(PY) scripts/config_reference.py
 
+## Only the tests marked slow (what test-all adds to test), serially and on $(NP) ranks
 test-slow: setup
-	$(PY) -m pytest -q -m slow --runslow
+	@scripts/run_tests.sh $(PY) "$(MPIRUN)" slow
 
 ## The same suite against the other Debian release's FEniCSx, in a debootstrap root
 test-other-debian:

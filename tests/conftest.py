@@ -15,16 +15,95 @@ CONFIGS = ROOT / "configs"
 
 
 def pytest_addoption(parser):
-    parser.addoption("--runslow", action="store_true", default=False, help="run slow tests")
+    parser.addoption("--runslow", action="store_true", default=False,
+                     help="also run the tests marked slow (make test-all, make test-slow)")
+    parser.addoption("--module-report", default=None, metavar="PATH",
+                     help="record which package modules each test runs a function of; write "
+                          "{module: [tests]} as JSON to PATH and fail if a module is never run")
 
 
 def pytest_collection_modifyitems(config, items):
+    """Without --runslow the tests marked slow are deselected (``make test`` leaves them
+    to ``make test-all``)."""
     if config.getoption("--runslow"):
         return
-    skip = pytest.mark.skip(reason="slow: run with --runslow (make test-slow)")
-    for item in items:
-        if "slow" in item.keywords:
-            item.add_marker(skip)
+    slow = [item for item in items if "slow" in item.keywords]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [item for item in items if "slow" not in item.keywords]
+
+
+# ------------------------------------------- which modules the selected tests run
+PACKAGE = ROOT / "skin_fenicsx"
+_CO_OPTIMIZED = 0x1  # set on function code objects; module and class bodies lack it
+
+
+def _module_name(path: str) -> str:
+    rel = Path(path).resolve().relative_to(PACKAGE.parent).with_suffix("")
+    return ".".join(rel.parts[:-1] if rel.name == "__init__" else rel.parts)
+
+
+class _ModuleTracer:
+    """The package files of which a function was called while a test ran (its set-up,
+    call and teardown; imports at collection, module and class bodies do not count)."""
+
+    def __init__(self):
+        self.by_test: dict[str, set[str]] = {}
+        self._seen: set[str] = set()
+        self._prefix = str(PACKAGE) + "/"
+
+    def _trace(self, frame, event, arg):
+        code = frame.f_code
+        if code.co_flags & _CO_OPTIMIZED and code.co_filename.startswith(self._prefix):
+            self._seen.add(code.co_filename)
+        return None  # no line events
+
+    @pytest.hookimpl(hookwrapper=True)
+    def pytest_runtest_protocol(self, item, nextitem):
+        import sys
+
+        self._seen = set()
+        sys.settrace(self._trace)
+        try:
+            yield
+        finally:
+            sys.settrace(None)
+            self.by_test[item.nodeid] = {_module_name(f) for f in self._seen}
+
+    def report(self) -> dict[str, list[str]]:
+        """{module: the tests that ran one of its functions}, for every package module
+        that defines a function."""
+        import ast
+
+        modules = {_module_name(str(f)) for f in PACKAGE.rglob("*.py")
+                   if any(isinstance(n, ast.FunctionDef) for n in ast.walk(ast.parse(
+                       f.read_text())))}
+        out = {m: [] for m in sorted(modules)}
+        for test, seen in self.by_test.items():
+            for m in seen & modules:
+                out[m].append(test)
+        return out
+
+
+def pytest_configure(config):
+    if config.getoption("--module-report"):
+        config._module_tracer = _ModuleTracer()
+        config.pluginmanager.register(config._module_tracer, "module-tracer")
+
+
+def pytest_sessionfinish(session, exitstatus):
+    tracer = getattr(session.config, "_module_tracer", None)
+    if tracer is None or MPI.COMM_WORLD.rank != 0:
+        return
+    import json
+
+    table = tracer.report()
+    Path(session.config.getoption("--module-report")).write_text(json.dumps(table, indent=1))
+    missing = [m for m, tests in table.items() if not tests]
+    line = f"module report: {len(table) - len(missing)} of {len(table)} modules run"
+    print("\n" + line + (f"; never run: {', '.join(missing)}" if missing else ""))
+    if missing and session.exitstatus == 0:
+        session.exitstatus = 1
 
 
 @pytest.fixture(autouse=True)

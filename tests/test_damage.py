@@ -247,6 +247,7 @@ def _final_depth(tmp, tag, **sections):
     return summary["damage"]["final_depth_mm"]["omega_1"]
 
 
+@pytest.mark.slow
 def test_burn_depth_converges_in_mesh_and_time(shared_tmp):
     """Nested meshes (mesh.refine 0, 1, 2) and tolerances (0.1, 0.01, 0.001 K): the
     changes of the final Ω = 1 depth shrink."""

@@ -164,6 +164,7 @@ def test_check_run_and_compare_runs_exit_codes(tmp_path):
 
 # ------------------------------------------------------------------- smoke runs
 @pytest.mark.serial
+@pytest.mark.slow
 def test_bench_quick(tmp_path):
     r = _script("scripts/bench.py", "--quick", "--out", tmp_path, timeout=900)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -177,6 +178,7 @@ def test_bench_quick(tmp_path):
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_compare_scenes_quick(tmp_path):
     r = _script("scripts/compare_scenes.py", "--quick", "--out", tmp_path / "runs", "--docs",
                 tmp_path, timeout=900)

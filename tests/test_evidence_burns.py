@@ -60,6 +60,7 @@ def test_point_integrals_are_the_published_rates_over_the_point_history(monkeypa
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_burn_thresholds_script_quick(tmp_path):
     import subprocess
     import sys

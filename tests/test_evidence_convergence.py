@@ -195,6 +195,7 @@ def _quick(script: str, out) -> str:
 
 
 @pytest.mark.serial  # the script starts mpirun itself
+@pytest.mark.slow
 def test_convergence_quick_runs(tmp_path):
     assert _quick("convergence.py", tmp_path) == f"report: {tmp_path / 'accuracy.md'}"
     text = (tmp_path / "accuracy.md").read_text()
@@ -218,6 +219,7 @@ def test_stored_reference_loads_back(synthetic, tmp_path):
 
 
 @pytest.mark.serial  # the script starts mpirun itself
+@pytest.mark.slow
 def test_work_precision_quick_runs(tmp_path):
     assert _quick("work_precision.py", tmp_path) == f"report: {tmp_path / 'performance.md'}"
     text = (tmp_path / "performance.md").read_text()

@@ -70,6 +70,7 @@ def test_report_states_targets_and_failures(tmp_path):
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_quick_scaling_runs_both_stacks():
     out = subprocess.run([sys.executable, str(ROOT / "scripts" / "scaling.py"), "--quick"],
                          capture_output=True, text=True, cwd=ROOT, timeout=900)

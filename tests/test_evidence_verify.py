@@ -47,6 +47,7 @@ def test_energy_criterion_sees_an_unbalanced_step():
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_verify_script_quick(tmp_path):
     """`scripts/verify.py --quick` runs the whole ladder on coarse sizes and writes the
     report with its pass/fail table and the figure."""

@@ -74,6 +74,7 @@ def test_shear_part_is_bounded_below_as_J_vanishes():
 # (the Taylor test and the checkpoint keys: tests/test_stability.py, with F-bar)
 
 
+@pytest.mark.slow
 def test_mixed_removes_volumetric_locking():
     """Punch test, hexahedra, k = 1, 2, with the F-bar test's criteria: from k = 1 to 2
     the force at ν = 0.4999 changes by no more than twice its change at ν = 0.3, and the
@@ -153,6 +154,7 @@ def test_volume_findings_tell_a_hidden_mode_from_a_compressed_cell():
     assert "(d, 2.7 mm deep, 0.75 mm inside the patch edge)" in squeezed
 
 
+@pytest.mark.slow
 def test_mixed_runs_the_nearly_incompressible_scene_through():
     """The paper's scene at ν = 0.4999 on the coarse demo mesh with stages of 2.5 s (ten
     times faster loading than the paper's): the mixed run reaches t_end and keeps ϑ
@@ -164,7 +166,8 @@ def test_mixed_runs_the_nearly_incompressible_scene_through():
     assert r["min_J"] > 0.3
 
 
-@pytest.mark.parametrize("cell", ["hexahedron", "tetrahedron"])
+@pytest.mark.parametrize("cell", ["hexahedron",
+                                  pytest.param("tetrahedron", marks=pytest.mark.slow)])
 def test_mixed_mms_rates(cell):
     """Coupled manufactured solution (ν = 0.48, one backward-Euler step), n = 2, 4, 8:
     P2/Q2 displacement converges at order 3 in L2 and 2 in H1, P1/Q1 ϑ at 2 and 1.

@@ -110,7 +110,7 @@ def lattice_scene():
     return cfg
 
 
-@pytest.mark.parametrize("cells", ["hexahedron", "kuhn"])
+@pytest.mark.parametrize("cells", ["hexahedron", pytest.param("kuhn", marks=pytest.mark.slow)])
 def test_mg_stack_matches_mumps(lattice_scene, cells):
     """On Q1 hexahedra the transfer is the exact embedding; on Kuhn tetrahedra (P1, not
     nested) it is trilinear interpolation, and the answer must be the same."""

@@ -137,6 +137,7 @@ def test_the_primary_solution_is_bitwise_unchanged(shared_tmp, solver):
             assert a.read_text() == b.read_text()
 
 
+@pytest.mark.slow
 def test_adaptive_bdf2_sensitivities_match_differences(shared_tmp):
     """Error control (step doubling at the start, rejections) and BDF2's two-level
     history: the sensitivity of the thermal probes still equals the difference."""
@@ -156,6 +157,7 @@ def test_adaptive_bdf2_sensitivities_match_differences(shared_tmp):
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_serial_equals_two_ranks(tmp_path):
     mpirun = shutil.which("mpirun")
     if mpirun is None:
@@ -188,6 +190,7 @@ def test_bad_parameter_names_list_the_valid_ones():
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_sensitivity_script_quick(tmp_path):
     from conftest import ROOT
 

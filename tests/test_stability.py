@@ -355,8 +355,9 @@ def _nearly_incompressible(verification_case: str, cell_type: str, volumetric: s
 _EXACT = {"fbar": 1e-9, "mixed": 1e-8}
 
 
-@pytest.mark.parametrize("volumetric", ["fbar", "mixed"])
-@pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
+@pytest.mark.parametrize("cell_type, volumetric", [
+    ("hexahedron", "fbar"), pytest.param("hexahedron", "mixed", marks=pytest.mark.slow),
+    pytest.param("tetrahedron", "fbar", marks=pytest.mark.slow), ("tetrahedron", "mixed")])
 def test_exact_for_homogeneous_compression(cell_type, volumetric, shared_tmp):
     """Confined compression to 70 % at 57 °C, ν = 0.4999: F-bar and the mixed option
     reproduce eq. 8 (J̄ = J; Θ = J and p = ∂Ψ_λ/∂Θ are constants of their spaces)."""
@@ -561,6 +562,7 @@ def test_vertex_heat_terms_keep_the_maximum_principle_of_the_shock(cell, dt):
         assert cons["violation_cold_K"] > 0.1, cons
 
 
+@pytest.mark.slow
 def test_the_accurate_rigid_conductor_mesh_keeps_the_shock_within_a_tenth_of_a_kelvin():
     """The mesh of configs/accurate/rigid_conductor.yaml (A4 level 1, 0.01 mm × 0.0625 mm
     stratum corneum cells) with its lumped capacity: the 90 °C shock at Δt = 0.05 s stays
@@ -603,6 +605,7 @@ def test_the_top_layer_vertex_rule_keeps_the_demo_shock_within_a_tenth_of_a_kelv
     assert lumped["violation_cold_K"] > 1.0, lumped
 
 
+@pytest.mark.slow
 def test_the_accurate_full_config_keeps_the_shock_within_a_tenth_of_a_kelvin():
     """configs/accurate/full.yaml as shipped (lumped capacity; 0.02 mm × 0.125 mm stratum
     corneum cells under the patch, outer cells from 0.063 mm at its edge), 90 °C shock at
@@ -757,6 +760,7 @@ def test_the_report_renders_every_row_of_its_results():
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_quick_cli_writes_the_report(tmp_path):
     """``scripts/stress_cases.py --quick`` (the plumbing of every section) exits 0 and
     writes both files next to ``--output``, with the tables of every section."""

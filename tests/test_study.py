@@ -156,6 +156,7 @@ def test_sweep_of_2x2_points_equals_the_single_runs(tmp_path):
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_a_failed_point_is_recorded_and_the_others_run(tmp_path):
     study = _study(tmp_path, {"points": [{"solver.max_it": 1, "time.max_cutbacks": 0},
                                          {"layers.dermis.E": 5.0}]})
@@ -168,6 +169,7 @@ def test_a_failed_point_is_recorded_and_the_others_run(tmp_path):
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_a_killed_sweep_resumes_with_the_remaining_points(tmp_path):
     study = _study(tmp_path, {"vary": {"layers.dermis.E": [5.0, 10.2, 15.0, 20.0]}})
     out = tmp_path / "out"

@@ -37,6 +37,7 @@ def test_mms_affine_solution_is_reproduced(cell_type):
     assert not ev.failed(ev.patch_checks(cell_type, ev.patch_errors(cell_type)))
 
 
+@pytest.mark.slow
 def test_mms_backward_euler_rate():
     """Fixed mesh, non-polynomial time dependence, exact time derivative in the sources:
     the error at t = 1 s falls like Δt."""
@@ -66,6 +67,7 @@ def test_energy_balance_rigid_conductor():
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_the_amplitude_two_manufactured_state_is_an_unstable_equilibrium():
     """ν = 0.48, hexahedra: the displacement Hessian at the exact state is positive at
     amplitude 1 and has a negative eigenvalue at amplitude 2 on 16³, whose mode sits on
@@ -80,6 +82,7 @@ def test_the_amplitude_two_manufactured_state_is_an_unstable_equilibrium():
         assert lam[(16, a)]["values"][0] <= lam[(8, a)]["values"][0] * (1 + 1e-6) + 1e-6
 
 
+@pytest.mark.slow
 def test_the_amplitude_two_mms_case_converges_on_its_branch():
     """From the exact state, the amplitude-2 step on 16³ hexahedra (ν = 0.48) converges
     in a few Newton steps, to an error about twice that of amplitude 1 on the same mesh: the
