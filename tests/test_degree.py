@@ -27,8 +27,8 @@ from test_stability import small_scene
 COMM = MPI.COMM_WORLD
 
 
-@pytest.mark.parametrize("cell", ["hexahedron",
-                                  pytest.param("tetrahedron", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("cell", ["hexahedron", "tetrahedron"])
 def test_degree2_mms_rates(cell):
     """Coupled manufactured solution (ν = 0.48, one backward-Euler step from the exact
     previous state), n = 2, 4, 8: orders 3 (L2) and 2 (H1) for u and ϑ."""

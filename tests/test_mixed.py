@@ -166,8 +166,8 @@ def test_mixed_runs_the_nearly_incompressible_scene_through():
     assert r["min_J"] > 0.3
 
 
-@pytest.mark.parametrize("cell", ["hexahedron",
-                                  pytest.param("tetrahedron", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("cell", ["hexahedron", "tetrahedron"])
 def test_mixed_mms_rates(cell):
     """Coupled manufactured solution (ν = 0.48, one backward-Euler step), n = 2, 4, 8:
     P2/Q2 displacement converges at order 3 in L2 and 2 in H1, P1/Q1 ϑ at 2 and 1.

@@ -14,6 +14,7 @@ MPIRUN = shutil.which("mpirun")
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not available")
 def test_two_ranks_reproduce_the_serial_run(tmp_path):
     cfg = _scene(tmp_path, t_end=3.0)

@@ -56,9 +56,8 @@ def _kill_after(cmd, probes, n_rows, cwd):
 
 
 @pytest.mark.serial
-@pytest.mark.parametrize("ranks", [(1, 1), pytest.param((2, 2), marks=pytest.mark.slow),
-                                   pytest.param((2, 1), marks=pytest.mark.slow)],
-                         ids=["1-1", "2-2", "2-then-1"])
+@pytest.mark.slow
+@pytest.mark.parametrize("ranks", [(1, 1), (2, 2), (2, 1)], ids=["1-1", "2-2", "2-then-1"])
 def test_killed_run_resumes_to_the_uninterrupted_result(tmp_path, ranks):
     if max(ranks) > 1 and MPIRUN is None:
         pytest.skip("mpirun not available")

@@ -356,7 +356,8 @@ _EXACT = {"fbar": 1e-9, "mixed": 1e-8}
 
 
 @pytest.mark.parametrize("cell_type, volumetric", [
-    ("hexahedron", "fbar"), pytest.param("hexahedron", "mixed", marks=pytest.mark.slow),
+    pytest.param("hexahedron", "fbar", marks=pytest.mark.slow),
+    pytest.param("hexahedron", "mixed", marks=pytest.mark.slow),
     pytest.param("tetrahedron", "fbar", marks=pytest.mark.slow), ("tetrahedron", "mixed")])
 def test_exact_for_homogeneous_compression(cell_type, volumetric, shared_tmp):
     """Confined compression to 70 % at 57 °C, ν = 0.4999: F-bar and the mixed option

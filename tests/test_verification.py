@@ -22,7 +22,8 @@ def _report(title, rows, keys):
                                    f"{k}={r[k]}" for k in keys))
 
 
-@pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
+@pytest.mark.parametrize("cell_type", ["hexahedron",
+                                       pytest.param("tetrahedron", marks=pytest.mark.slow)])
 def test_mms_spatial_rates(cell_type):
     """Fully coupled MMS, every term on: rates 2 (L2) and 1 (H1) for u and ϑ."""
     rows = V.spatial_study(cell_type, sizes=PLAN.mms_sizes, quadrature_degree=2)
