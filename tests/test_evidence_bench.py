@@ -178,7 +178,6 @@ def test_bench_quick(tmp_path):
 
 
 @pytest.mark.serial
-@pytest.mark.slow
 def test_compare_scenes_quick(tmp_path):
     r = _script("scripts/compare_scenes.py", "--quick", "--out", tmp_path / "runs", "--docs",
                 tmp_path, timeout=900)

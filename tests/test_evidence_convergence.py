@@ -219,7 +219,6 @@ def test_stored_reference_loads_back(synthetic, tmp_path):
 
 
 @pytest.mark.serial  # the script starts mpirun itself
-@pytest.mark.slow
 def test_work_precision_quick_runs(tmp_path):
     assert _quick("work_precision.py", tmp_path) == f"report: {tmp_path / 'performance.md'}"
     text = (tmp_path / "performance.md").read_text()

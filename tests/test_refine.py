@@ -110,6 +110,7 @@ def test_refine_is_checked():
     assert config_from_dict({"mesh": {"refine": 2}}).mesh.refine == 2
 
 
+@pytest.mark.slow
 def test_kuhn_tetrahedra_split_the_box_grid_into_orthoschemes():
     """``mesh.tetrahedra: kuhn``: the same nodes as the hexahedra, six tetrahedra per box,
     every layer and tagged facet the same volume or area, and every tetrahedron an

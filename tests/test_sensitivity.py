@@ -190,7 +190,6 @@ def test_bad_parameter_names_list_the_valid_ones():
 
 
 @pytest.mark.serial
-@pytest.mark.slow
 def test_sensitivity_script_quick(tmp_path):
     from conftest import ROOT
 

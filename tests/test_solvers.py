@@ -243,6 +243,7 @@ _HEAT_AMG = dict(_HEAT_SCENE, mesh=dict(_HEAT_SCENE["mesh"], refine=1),
                  time={"scheme": "bdf2", "tol_T": 0.02, "dt_initial": 0.05, "t_end": 0.2})
 
 
+@pytest.mark.slow
 def test_heat_only_krylov_scenes_take_one_newton_step_per_solve():
     """The heat problem is linear: its GMRES tolerance (on AMG here) becomes
     HEAT_KSP_SHARE × solver.rtol unless given, and each Newton solve takes one step; the
