@@ -27,6 +27,7 @@ from test_stability import small_scene
 COMM = MPI.COMM_WORLD
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cell", ["hexahedron", "tetrahedron"])
 def test_degree2_mms_rates(cell):
     """Coupled manufactured solution (ν = 0.48, one backward-Euler step from the exact

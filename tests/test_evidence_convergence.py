@@ -195,6 +195,7 @@ def _quick(script: str, out) -> str:
 
 
 @pytest.mark.serial  # the script starts mpirun itself
+@pytest.mark.slow
 def test_convergence_quick_runs(tmp_path):
     assert _quick("convergence.py", tmp_path) == f"report: {tmp_path / 'accuracy.md'}"
     text = (tmp_path / "accuracy.md").read_text()

@@ -355,8 +355,10 @@ def _nearly_incompressible(verification_case: str, cell_type: str, volumetric: s
 _EXACT = {"fbar": 1e-9, "mixed": 1e-8}
 
 
-@pytest.mark.parametrize("volumetric", ["fbar", "mixed"])
-@pytest.mark.parametrize("cell_type", ["hexahedron", "tetrahedron"])
+@pytest.mark.parametrize("cell_type, volumetric", [
+    pytest.param("hexahedron", "fbar", marks=pytest.mark.slow),
+    pytest.param("hexahedron", "mixed", marks=pytest.mark.slow),
+    pytest.param("tetrahedron", "fbar", marks=pytest.mark.slow), ("tetrahedron", "mixed")])
 def test_exact_for_homogeneous_compression(cell_type, volumetric, shared_tmp):
     """Confined compression to 70 % at 57 °C, ν = 0.4999: F-bar and the mixed option
     reproduce eq. 8 (J̄ = J; Θ = J and p = ∂Ψ_λ/∂Θ are constants of their spaces)."""
@@ -561,6 +563,7 @@ def test_vertex_heat_terms_keep_the_maximum_principle_of_the_shock(cell, dt):
         assert cons["violation_cold_K"] > 0.1, cons
 
 
+@pytest.mark.slow
 def test_the_accurate_rigid_conductor_mesh_keeps_the_shock_within_a_tenth_of_a_kelvin():
     """The mesh of configs/accurate/rigid_conductor.yaml (A4 level 1, 0.01 mm × 0.0625 mm
     stratum corneum cells) with its lumped capacity: the 90 °C shock at Δt = 0.05 s stays
@@ -603,6 +606,7 @@ def test_the_top_layer_vertex_rule_keeps_the_demo_shock_within_a_tenth_of_a_kelv
     assert lumped["violation_cold_K"] > 1.0, lumped
 
 
+@pytest.mark.slow
 def test_the_accurate_full_config_keeps_the_shock_within_a_tenth_of_a_kelvin():
     """configs/accurate/full.yaml as shipped (lumped capacity; 0.02 mm × 0.125 mm stratum
     corneum cells under the patch, outer cells from 0.063 mm at its edge), 90 °C shock at
@@ -653,11 +657,21 @@ def test_fast_stress_case(key):
     assert any(abs(t - data["indenter"]["t_press"]) < 1e-9 for t in times)
     assert times[-1] == pytest.approx(data["time"]["t_end"])
     assert r["min_J"] > 0
-    assert np.all(np.isfinite(np.array(r["rows"])))
-    # the reported violation is the shared criterion applied to the monitor's rows
-    rows = np.array(r["rows"])
-    assert (r["violation_cold_K"], r["violation_hot_K"]) == ST.violation(
-        rows[:, 2], rows[:, 3], r["cold_K"], r["hot_K"], rows[:, 4], rows[:, 5])
+    rows, K = np.array(r["rows"]), 273.15
+    assert np.all(np.isfinite(rows))
+    # the monitor against the demo's data (configs/demo.yaml): ϑ starts uniform at 37 °C
+    # with nothing accumulated; the patch holds 90 °C in stage I, so the hottest node is
+    # at 90 °C at every step of it; ambient air at 25 °C cools the skin off the patch
+    # below 37 °C; the data span [25, 90] °C, and nothing leaves it widened by the
+    # heating allowances
+    assert rows[0, :6].tolist() == [0.0, 0.0, 37.0 + K, 37.0 + K, 0.0, 0.0]
+    stage_one = (rows[:, 0] > 0) & (rows[:, 0] <= data["indenter"]["t_press"] + 1e-9)
+    assert stage_one.any()
+    assert np.allclose(rows[stage_one, 3], 90.0 + K, rtol=0.0, atol=1e-9), rows[:, 3]
+    assert r["T_max_C"] == pytest.approx(90.0, abs=1e-9) and r["T_min_C"] < 37.0
+    assert np.all(np.diff(rows[:, 4]) >= 0.0) and np.all(np.diff(rows[:, 5]) >= 0.0)
+    assert (r["cold_K"], r["hot_K"]) == (25.0 + K, 90.0 + K)
+    assert (r["violation_cold_K"], r["violation_hot_K"]) == (0.0, 0.0)
 
 
 def test_temperature_bounds_follow_the_data():
@@ -747,6 +761,7 @@ def test_the_report_renders_every_row_of_its_results():
 
 
 @pytest.mark.serial
+@pytest.mark.slow
 def test_quick_cli_writes_the_report(tmp_path):
     """``scripts/stress_cases.py --quick`` (the plumbing of every section) exits 0 and
     writes both files next to ``--output``, with the tables of every section."""
