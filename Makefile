@@ -55,6 +55,12 @@ test-slow: setup
 test-other-debian:
 	@scripts/other_debian.sh run bash -c 'scripts/setup.sh "$$SKIN_VENV" && scripts/run_tests.sh "$$SKIN_VENV/bin/python" "mpirun -n $(NP)"'
 
+## The image of the Dockerfile built (podman, or docker where an engine runs) and tested inside:
+## the demo, its output check and quick tests on 1 and $(NP) ranks (docs/container.md)
+.PHONY: test-container
+test-container:
+	@DEBIAN_RELEASE="$(DEBIAN_RELEASE)" SKIN_CONTAINER_NP="$(NP)" scripts/container.sh test
+
 ## The demo under the other release, compared with this host's results/demo-ci
 compare-releases: setup
 	@test -d results/demo-ci || $(MAKE) demo STAMP=ci
