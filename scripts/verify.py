@@ -26,7 +26,10 @@ from skin_fenicsx.logs import configure  # noqa: E402
 
 def _command(argv) -> str:
     exe = Path(sys.executable)
-    py = os.path.relpath(exe, ROOT) if exe.is_relative_to(ROOT) else str(exe)
+    if exe.is_relative_to(ROOT):
+        py = os.path.relpath(exe, ROOT)
+    else:  # a virtual environment elsewhere is the project's one, as the README makes it
+        py = ".venv/bin/python" if sys.prefix != sys.base_prefix else exe.name
     return shlex.join([py, "scripts/verify.py", *argv])
 
 
