@@ -36,8 +36,8 @@
 # -slim images, cached in $REPO/.cache/container-base-RELEASE (complete when it holds
 # .skin_fenicsx_ready, which records its timings; an incomplete one is rebuilt), and imported as
 # debian:RELEASE-slim. vfs keeps a full copy of the image tree per container, and deleting such
-# a tree (about 65,000 files) on this project's disks takes 2-4 min, so by default the storage
-# lives in RAM (peak about 5 GB) and is dropped whole at the end. `podman run` is not needed:
+# a tree (about 65,000 files) on this project's disks took 3 min, so by default the storage
+# lives in RAM (peak 4.5-5.2 GiB) and is dropped whole at the end. `podman run` is not needed:
 # the checks run in a RUN step of a build. Missing tools (podman, debootstrap) are installed
 # with apt-get.
 set -euo pipefail
