@@ -18,17 +18,17 @@
 #                          debootstrap  a minbase root built here and imported (podman's default)
 #                          registry     the image in the engine's store, else pulled
 #                          auto         docker's default: registry, and debootstrap if the pull fails
-#   SKIN_CONTAINER_TESTS   the quick tests run in the image (default: $quick_tests below)
+#   SKIN_CONTAINER_TESTS   the quick tests run in the image (default: quick_tests below; a
+#                          listed file missing from the image is skipped with a warning)
 #   SKIN_CONTAINER_NP      ranks of the parallel part (default 2)
 #   SKIN_CONTAINER_LOGDIR  where the logs go (default /tmp): container-RELEASE-{base,image,checks}.log
 #   SKIN_DEBIAN_MIRROR, SKIN_DEBIAN_SECURITY_MIRROR   mirrors of the debootstrap root (default:
 #                          those of the host's apt sources, as scripts/other_debian.sh picks them)
-#
-# Image tags: skin-fenicsx:RELEASE, and skin-fenicsx:latest for the Dockerfile's default release.
-#
 #   SKIN_PODMAN_STORAGE    podman's storage: ram (a tmpfs in a private mount namespace, gone
 #                          when the command ends), disk ($REPO/.cache/podman, kept), or auto
 #                          (default: ram if MemAvailable >= 12 GiB, else disk)
+#
+# Image tags: skin-fenicsx:RELEASE, and skin-fenicsx:latest for the Dockerfile's default release.
 #
 # podman (no Docker engine): runs as root with rootless-style flags, in a storage of its own
 # (vfs driver), builds under chroot isolation and never pulls. The base is a debootstrap
