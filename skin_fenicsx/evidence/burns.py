@@ -11,7 +11,7 @@ damage threshold by then (the integral is then complete).
 Ω is integrated for every model at once from the same temperature history: at the
 basal layer (first and second degree) and at the dermis-fat interface (third degree),
 both nodes of the mesh, by :func:`skin_fenicsx.model.damage.step_integral` over every accepted
-step, exactly as :class:`skin_fenicsx.output.injury.DamageOutput` does at every node.  The
+step, exactly as :class:`skin_fenicsx.model.damage_state.DamageState` does at every node.  The
 threshold contact time of a level is found on a geometric grid of t_c by interpolating
 log Ω_final linearly in log t_c between the two grid points that bracket the level.
 """
