@@ -118,17 +118,7 @@ image_ref() {   # the name a FROM line uses for the tag $1 of the project's imag
 }
 
 # ---------------------------------------------------------------- base image from debootstrap
-mounts_below() {
-  awk -v r="$1" '{ t = $5; gsub(/\\040/, " ", t); if (t == r || index(t, r "/") == 1) print t }' \
-    /proc/self/mountinfo | sort -r
-}
-unmount_all() {
-  local t
-  while read -r t; do
-    [ -n "$t" ] || continue
-    umount "$t" 2>/dev/null || umount -l "$t" 2>/dev/null || log "warning: could not unmount $t"
-  done < <(mounts_below "$root")
-}
+. "$here/scripts/mounts.sh"   # mounts_below, unmount_all
 mirror_of() {   # main | security: the mirror of the host's apt sources (scripts/other_debian.sh)
   local m
   if [ "$1" = main ] && [ -n "${SKIN_DEBIAN_MIRROR:-}" ]; then echo "$SKIN_DEBIAN_MIRROR"; return; fi

@@ -131,18 +131,7 @@ pick_mirror() {   # $1 = "main" or "security"
 }
 
 # ---------------------------------------------------------------- mounts
-# Mount points below $root, deepest first, as seen in this mount namespace.
-mounts_below() {
-  awk -v r="$1" '{ t = $5; gsub(/\\040/, " ", t); if (t == r || index(t, r "/") == 1) print t }' \
-    /proc/self/mountinfo | sort -r
-}
-unmount_all() {
-  local t
-  while read -r t; do
-    [ -n "$t" ] || continue
-    umount "$t" 2>/dev/null || umount -l "$t" 2>/dev/null || log "warning: could not unmount $t"
-  done < <(mounts_below "$root")
-}
+. "$here/scripts/mounts.sh"   # mounts_below, unmount_all
 safe_delete_root() {
   [ -e "$root" ] || return 0
   unmount_all
